@@ -1,0 +1,31 @@
+# MiniCity FailureNet stack. The two commands a newcomer needs: `make demo` and `make test`.
+SHELL := /bin/bash
+ROOT := $(CURDIR)
+ENV := source $(ROOT)/env.sh
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test test-unit test-integration bench lint table2 clean
+
+setup:  ## install ROS 1, the venv and build the catkin workspace (idempotent)
+	@bash scripts/setup.sh
+
+demo: setup  ## the main job in SIL: city, cars, intersection manager, live status, report
+	@$(ENV) && python scripts/demo.py
+
+test: setup lint  ## the whole suite: unit tests (no ROS) and integration tests (real ROS master)
+	@$(ENV) && python -m pytest -q -p no:cacheprovider $(PYTEST_ARGS)
+
+test-unit: setup
+	@$(ENV) && python -m pytest -q -p no:cacheprovider tests/unit $(PYTEST_ARGS)
+
+test-integration: setup
+	@$(ENV) && python -m pytest -q -p no:cacheprovider tests/integration $(PYTEST_ARGS)
+
+lint: setup  ## catkin_lint -W2 of the workspace: errors fail
+	@$(ENV) && PATH=/usr/bin:$$PATH catkin_lint -W2 --quiet --strict --ignore description_boilerplate src
+
+bench: setup  ## run bench/bench_*.py and write bench/RESULTS.md
+	@$(ENV) && python bench/run_all.py --out bench/RESULTS.md
+
+clean:
+	rm -rf catkin_ws/build catkin_ws/devel .setup-stamp

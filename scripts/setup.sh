@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Idempotent setup of the MiniCity stack: ROS 1, the project venv, the catkin workspace.
+# Called by `make setup` (and so by demo, test and bench). Fast when everything is in place.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$ROOT/.venv"
+STAMP="$ROOT/.setup-stamp"
+log() { printf '[setup] %s\n' "$*"; }
+
+# --- ROS 1 ---------------------------------------------------------------------------------
+ROS_SETUP=""
+for d in /opt/ros/noetic /opt/ros/one /opt/ros/*; do
+  if [ -f "$d/setup.bash" ]; then ROS_SETUP="$d/setup.bash"; break; fi
+done
+DEBIAN_ROS_PKGS=(ros-core python3-rospy python3-roslaunch python3-rostest python3-rosbag rosbash
+  catkin catkin-lint ros-message-generation ros-message-runtime python3-genpy python3-genmsg
+  ros-std-msgs python3-std-msgs ros-std-srvs python3-std-srvs ros-geometry-msgs python3-geometry-msgs
+  ros-sensor-msgs python3-sensor-msgs ros-nav-msgs python3-nav-msgs ros-visualization-msgs
+  python3-visualization-msgs ros-rosgraph-msgs python3-rosgraph-msgs python3-rostopic python3-rosnode
+  python3-rosservice python3-rosmsg python3-venv g++ cmake)
+if [ -n "$ROS_SETUP" ]; then
+  log "ROS 1 from $ROS_SETUP"
+else
+  missing=()
+  for p in "${DEBIAN_ROS_PKGS[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    log "installing Debian ROS 1 packages: ${missing[*]}"
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  else
+    log "Debian ROS 1 packages present"
+  fi
+fi
+ROS_PY=/usr/bin/python3
+
+# --- Python venv from the ROS Python ---------------------------------------------------------
+req_hash=$(cat "$ROOT/requirements.txt" "$ROOT/pyproject.toml" | sha256sum | cut -c1-16)
+if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import rospy" 2>/dev/null; then
+  log "creating $VENV from $ROS_PY (--system-site-packages)"
+  rm -rf "$VENV"
+  "$ROS_PY" -m venv --system-site-packages "$VENV"
+fi
+if [ "$(cat "$VENV/.req-hash" 2>/dev/null)" != "$req_hash" ]; then
+  log "installing pinned requirements into the venv"
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$ROOT/requirements.txt"
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e "$ROOT"
+  echo "$req_hash" > "$VENV/.req-hash"
+else
+  log "venv requirements up to date"
+fi
+
+# --- catkin workspace --------------------------------------------------------------------------
+# Use the system's ackermann_msgs when it has one; otherwise build the standard copy we carry.
+if [ -n "$ROS_SETUP" ] && ( source "$ROS_SETUP" && rospack find ackermann_msgs >/dev/null 2>&1 ); then
+  touch "$ROOT/src/ackermann_msgs/CATKIN_IGNORE"
+fi
+src_hash=$(cd "$ROOT/src" && find . -path ./CMakeLists.txt -prune -o \( -name package.xml -o -name CMakeLists.txt \
+  -o -name '*.msg' -o -name '*.srv' -o -name setup.py -o -path '*/nodes/*' \) -type f -print0 \
+  | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16)
+if [ "$(cat "$STAMP" 2>/dev/null)" != "$src_hash" ] || [ ! -f "$ROOT/catkin_ws/devel/setup.bash" ]; then
+  log "catkin_make in catkin_ws/"
+  (
+    set +u
+    [ -n "$ROS_SETUP" ] && source "$ROS_SETUP"
+    cd "$ROOT/catkin_ws"
+    # a pyenv python3 first on PATH breaks catkin; build with the venv python explicitly
+    PATH="/usr/bin:$PATH" catkin_make -DPYTHON_EXECUTABLE="$VENV/bin/python" -DCATKIN_ENABLE_TESTING=OFF \
+      > "$ROOT/catkin_ws/catkin_make.log" 2>&1 || { tail -40 "$ROOT/catkin_ws/catkin_make.log"; exit 1; }
+  )
+  echo "$src_hash" > "$STAMP"
+else
+  log "catkin workspace up to date"
+fi
+log "done: source $ROOT/env.sh to use rosrun/roslaunch and minicity"

@@ -1,0 +1,9 @@
+cmake_minimum_required(VERSION 3.0.2)
+project(intersection_manager)
+
+find_package(catkin REQUIRED)
+catkin_python_setup()
+catkin_package()
+
+# catkin_install_python(PROGRAMS nodes/<node> ...) is added with the first node.
+install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

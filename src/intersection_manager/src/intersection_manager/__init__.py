@@ -1,0 +1,1 @@
+"""Intelligent intersection: reservations, FailureNet and baselines on mocap poses, warnings."""

@@ -1,0 +1,1 @@
+"""Onboard autonomy of a MiniCity car: lane detection, planning, control, command arbitration."""

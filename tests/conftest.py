@@ -1,0 +1,54 @@
+"""Shared pytest fixtures: a real ROS master per test session and an in-process rospy node."""
+import os
+import pytest
+
+from minicity_ros import ROOT, RosSession
+
+SHARED = ROOT.parent / "shared"
+
+
+@pytest.fixture(scope="session")
+def ros():
+    """A private ROS master on a free port (ROS_HOME and logs in a temp dir), torn down by PID."""
+    session = RosSession()
+    os.environ.update({k: session.env[k] for k in ("ROS_MASTER_URI", "ROS_HOSTNAME", "ROS_HOME", "ROS_LOG_DIR")})
+    yield session
+    session.close()
+
+
+@pytest.fixture(scope="session")
+def rospy_node(ros):
+    """rospy initialised once in the test process against the session master."""
+    import rospy
+    rospy.init_node("pytest", anonymous=True, disable_signals=True)
+    yield rospy
+    rospy.signal_shutdown("tests done")
+
+
+@pytest.fixture
+def ros_procs(ros):
+    """Processes started in one test (``ros_procs.launch(...)``), stopped when the test ends."""
+    started = []
+
+    class Starter:
+        def launch(self, launch_file, **args):
+            p = ros.launch(launch_file, **args)
+            started.append(p)
+            return p
+
+        def rosrun(self, package, node, *argv):
+            p = ros.rosrun(package, node, *argv)
+            started.append(p)
+            return p
+
+    yield Starter()
+    for p in reversed(started):
+        ros.stop(p)
+    ros.run(["rosparam", "delete", "/use_sim_time"])
+
+
+@pytest.fixture(scope="session")
+def shared_dir():
+    if not SHARED.is_dir():
+        pytest.fail(f"{SHARED} is missing: the tests read the shared third-party data beside the checkout")
+    return SHARED
