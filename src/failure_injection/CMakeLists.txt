@@ -5,5 +5,9 @@ find_package(catkin REQUIRED)
 catkin_python_setup()
 catkin_package()
 
-# catkin_install_python(PROGRAMS nodes/<node> ...) is added with the first node.
+catkin_install_python(PROGRAMS
+  nodes/failure_manager
+  nodes/joy_teleop
+  nodes/noisy_driver
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

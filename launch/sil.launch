@@ -1,0 +1,38 @@
+<?xml version="1.0"?>
+<!-- The SIL MiniCity: simulated cars, motion capture, cameras and perception, publishing exactly
+     what the hardware does. Include it, then one car.launch per car. -->
+<launch>
+  <arg name="cars" default="2" doc="number of cars, named car1..carN"/>
+  <arg name="map" default="minicity" doc="map name (minicity_sim/config/maps/NAME.yaml) or a yaml path"/>
+  <arg name="use_sim_time" default="false" doc="true: the simulator drives /clock"/>
+  <arg name="real_time_factor" default="1.0" doc="sim s per wall s on sim time (0: as fast as possible)"/>
+  <arg name="seed" default="0"/>
+  <arg name="camera" default="true" doc="render the forward cameras"/>
+  <arg name="camera_rate" default="15" doc="Hz per car"/>
+  <arg name="mocap_rate" default="100" doc="Hz per car"/>
+  <arg name="intrinsics" default="$(find minicity_sim)/config/camera/front_camera.yaml"/>
+  <arg name="extrinsics" default="$(find minicity_sim)/config/camera/front_camera_mount.yaml"/>
+
+  <param name="/use_sim_time" value="$(arg use_sim_time)"/>
+
+  <node pkg="minicity_sim" type="sim" name="minicity_sim" output="screen" required="true">
+    <rosparam command="load" file="$(find minicity_sim)/config/sim.yaml"/>
+    <rosparam command="load" file="$(find minicity_sim)/config/vehicle.yaml" ns="vehicle"/>
+    <rosparam command="load" file="$(find minicity_sim)/config/mocap.yaml" ns="mocap"/>
+    <param name="cars" value="$(arg cars)"/>
+    <param name="map" value="$(arg map)"/>
+    <param name="seed" value="$(arg seed)"/>
+    <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    <param name="mocap/rate_hz" value="$(arg mocap_rate)"/>
+  </node>
+
+  <node if="$(arg camera)" pkg="minicity_sim" type="camera_sim" name="camera_sim" output="screen" required="true">
+    <rosparam command="load" file="$(find minicity_sim)/config/camera_sim.yaml"/>
+    <rosparam command="load" file="$(find minicity_sim)/config/camera/render.yaml" ns="render"/>
+    <param name="cars" value="$(arg cars)"/>
+    <param name="map" value="$(arg map)"/>
+    <param name="rate" value="$(arg camera_rate)"/>
+    <param name="intrinsics" value="$(arg intrinsics)"/>
+    <param name="extrinsics" value="$(arg extrinsics)"/>
+  </node>
+</launch>

@@ -1,0 +1,91 @@
+"""One car's active failure: the drawn profile parameters turned into what each part of the stack
+applies. Nodes build it from the ``failure_status`` message; the batch SIL from the profile
+directly, so a live car and a generated run inject a mode the same way.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from failure_injection.modes import is_unsafe, mode_index
+from failure_injection.noisy_driver import NoisyDriver, NoisyDriverParams
+from failure_injection.profiles import draw_parameters, flat_parameters, load_profile
+from failure_injection.reckless_driver import RecklessDriver, RecklessDriverParams
+
+CONTROLLER_KEYS = ("steering_gain", "lookahead_time", "speed_kp", "speed_ki")
+NOISE_KEYS = ("steering_amplitude", "steering_period", "speed_noise_low", "speed_noise_high", "speed_hold",
+              "steering_noise_std", "speed_noise_std")
+RECKLESS_PREFIX = "reckless_"
+
+
+@dataclass
+class ActiveFailure:
+    vehicle_id: str
+    mode: str
+    profile: str
+    params: dict = field(default_factory=dict)  # drawn values; flags as 1.0/0.0 or bool
+
+    def __post_init__(self):
+        mode_index(self.mode)  # ValueError naming an unknown mode
+
+    @classmethod
+    def draw(cls, vehicle_id: str, profile_name: str, rng: np.random.Generator) -> "ActiveFailure":
+        profile = load_profile(profile_name)
+        return cls(vehicle_id, profile.mode, profile.name, draw_parameters(profile, rng))
+
+    @classmethod
+    def from_status(cls, msg) -> "ActiveFailure":
+        """From a minicity_msgs/FailureStatus (or anything with the same fields)."""
+        if len(msg.param_names) != len(msg.param_values):
+            raise ValueError(f"failure_status of {msg.vehicle_id!r}: {len(msg.param_names)} names but "
+                             f"{len(msg.param_values)} values")
+        return cls(msg.vehicle_id, msg.mode, msg.profile, dict(zip(msg.param_names, msg.param_values)))
+
+    @property
+    def unsafe(self) -> bool:
+        return is_unsafe(self.mode)
+
+    def flat(self) -> tuple:
+        """(names, values) for the FailureStatus message."""
+        return flat_parameters(self.params)
+
+    def _flag(self, name: str, default: bool) -> bool:
+        return bool(self.params.get(name, default))
+
+    @property
+    def collision_avoidance(self) -> bool:
+        return self._flag("collision_avoidance", not self.unsafe)
+
+    @property
+    def ignore_traffic_rules(self) -> bool:
+        return self._flag("ignore_traffic_rules", self.unsafe)
+
+    @property
+    def desired_speed(self):
+        """Planner desired speed (m/s) of this run, or None to keep the planner's default."""
+        return self.params.get("desired_speed")
+
+    @property
+    def lane_offset_m(self) -> float:
+        """s_bar: lateral shift of each detected outer lane line (0 unless lane_shift)."""
+        return float(self.params.get("lane_offset", 0.0)) if self.mode == "lane_shift" else 0.0
+
+    def controller_overrides(self) -> dict:
+        return {k: float(self.params[k]) for k in CONTROLLER_KEYS if k in self.params}
+
+    def make_noisy_driver(self, rng: np.random.Generator):
+        """The noise wrapper of the controller output, or None when this run adds no noise."""
+        values = {k: float(self.params[k]) for k in NOISE_KEYS if k in self.params}
+        if self.mode != "periodic":
+            values = {k: v for k, v in values.items() if k in ("steering_noise_std", "speed_noise_std")}
+            if not any(values.values()):
+                return None
+            values.update(steering_amplitude=0.0, speed_noise_low=0.0, speed_noise_high=0.0)
+        return NoisyDriver(NoisyDriverParams.from_dict(values, source=f"profile {self.profile}"), rng)
+
+    def make_reckless_driver(self, rng: np.random.Generator, wheelbase: float, max_steering_angle: float):
+        """The synthetic reckless human of the manual mode (SIL), or None for other modes."""
+        if self.mode != "manual":
+            return None
+        values = {k[len(RECKLESS_PREFIX):]: float(v) for k, v in self.params.items() if k.startswith(RECKLESS_PREFIX)}
+        values.update(wheelbase=wheelbase, max_steering_angle=max_steering_angle)
+        return RecklessDriver(RecklessDriverParams.from_dict(values, source=f"profile {self.profile}"), rng)

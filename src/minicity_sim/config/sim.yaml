@@ -1,0 +1,8 @@
+# SIL world node (nodes/sim). Vehicle and mocap parameters are in vehicle.yaml and mocap.yaml.
+dt: 0.01                 # s, world step (default 0.01 = 100 Hz; a multiple of vehicle integration_dt)
+real_time_factor: 1.0    # sim s per wall s on sim time (default 1.0; 0 = as fast as possible)
+seed: 0                  # rng seed of spawn placement and mocap noise (default 0)
+perception:              # the lidar stand-in: other cars a car's own sensors see
+  range_m: 3.0           # m, sensing range (default 3.0)
+  fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)
+  rate: 10.0             # Hz, publication rate of perceived_cars (default 10)
