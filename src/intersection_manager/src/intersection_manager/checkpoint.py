@@ -1,0 +1,231 @@
+"""Safe model files and the :class:`Detector` interface used online by the intersection node.
+
+A network checkpoint is ONE safetensors file: the weights as tensors, and in the safetensors
+header metadata under the key ``"minicity"`` a json document::
+
+    {"format": "minicity-checkpoint", "version": 1, "kind": "lstm", "architecture": {...},
+     "preprocessing": {...Preprocessor.to_dict()}, "L": 20, "rate_hz": 2.0,
+     "data_sha256": "<manifest sha256 of the training dataset>", "n_params": 26049,
+     "torch_version": "...", "training": {...summary...}}
+
+Nothing is ever unpickled. A file that is missing, truncated/corrupt, of another format version,
+of an unknown model type, whose weights do not match the declared architecture, or whose L /
+rate does not match what the caller expects, is refused with a :class:`CheckpointError` naming it.
+Baselines are json files (:mod:`intersection_manager.baselines`).
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from intersection_manager.baselines import BASELINE_KINDS, ThresholdBaseline
+from intersection_manager.models import (DISPLAY_NAMES, FEATURIZER_OF, MODEL_KINDS, build_model,
+                                         count_parameters)
+from intersection_manager.preprocessing import Preprocessor, check_windows
+
+CHECKPOINT_FORMAT = "minicity-checkpoint"
+CHECKPOINT_VERSION = 1
+METADATA_KEY = "minicity"
+SHIPPED_MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+
+
+class CheckpointError(ValueError):
+    """A model file that cannot be used; the message names the file and the problem."""
+
+
+class Detector(Protocol):
+    """What the intersection node needs from a failure detector (network or baseline)."""
+
+    name: str
+    L: int
+    rate_hz: float
+    n_params: int
+    threshold: float  # decision threshold on ``score``
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """[B, L, 3] world-frame windows -> [B] probability of "unsafe" (0/1 for baselines)."""
+
+    def score(self, X: np.ndarray) -> np.ndarray:
+        """[B, L, 3] -> [B] continuous score, higher = more likely failing (for ROC curves)."""
+
+
+def save_checkpoint(path, model: torch.nn.Module, kind: str, architecture: dict,
+                    preprocessor: Preprocessor, data_sha256: str, training: dict | None = None) -> Path:
+    """Write ``model`` and its metadata to the safetensors file ``path`` (atomically)."""
+    from safetensors.torch import save_file
+
+    if kind not in MODEL_KINDS:
+        raise ValueError(f"unknown model type {kind!r}")
+    if not preprocessor.fitted:
+        raise ValueError("save_checkpoint: the preprocessor has no fitted normalization statistics")
+    meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": kind,
+            "architecture": architecture, "preprocessing": preprocessor.to_dict(),
+            "L": preprocessor.L, "rate_hz": preprocessor.rate_hz, "data_sha256": str(data_sha256),
+            "n_params": count_parameters(model), "torch_version": torch.__version__,
+            "training": training or {}}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)})
+    os.replace(tmp, path)
+    return path
+
+
+@dataclass
+class LoadedCheckpoint:
+    model: torch.nn.Module
+    preprocessor: Preprocessor
+    meta: dict
+
+
+def read_checkpoint_metadata(path) -> dict:
+    """The metadata document of a checkpoint (validated format and version)."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            header = f.metadata() or {}
+    except Exception as exc:  # safetensors raises its own error types for corrupt headers
+        raise CheckpointError(f"{path}: not a readable safetensors checkpoint (truncated or corrupt?): {exc}") from None
+    if METADATA_KEY not in header:
+        raise CheckpointError(f"{path}: safetensors file without MiniCity metadata (not a FailureNet checkpoint)")
+    try:
+        meta = json.loads(header[METADATA_KEY])
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: corrupt checkpoint metadata ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: metadata is not a {CHECKPOINT_FORMAT} document")
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"{path}: checkpoint format version {meta.get('version')!r} is not "
+                              f"supported by this code (expected {CHECKPOINT_VERSION})")
+    return meta
+
+
+def load_checkpoint(path, expected_L: int | None = None,
+                    expected_rate_hz: float | None = None) -> LoadedCheckpoint:
+    """Load a checkpoint written by :func:`save_checkpoint`; refuse anything inconsistent."""
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    meta = read_checkpoint_metadata(path)
+    kind = meta.get("kind")
+    if kind not in MODEL_KINDS:
+        raise CheckpointError(f"{path}: unknown model type {kind!r} (expected one of {', '.join(MODEL_KINDS)})")
+    try:
+        pre = Preprocessor.from_dict(meta["preprocessing"])
+        L, rate_hz = int(meta["L"]), float(meta["rate_hz"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: invalid preprocessing metadata: {exc}") from None
+    if not pre.fitted:
+        raise CheckpointError(f"{path}: preprocessing has no normalization statistics")
+    if pre.L != L or pre.rate_hz != rate_hz:
+        raise CheckpointError(f"{path}: metadata L={L}/rate {rate_hz} Hz disagrees with its "
+                              f"preprocessing (L={pre.L}, {pre.rate_hz} Hz)")
+    if pre.featurizer != FEATURIZER_OF[kind]:
+        raise CheckpointError(f"{path}: a {kind} model needs {FEATURIZER_OF[kind]!r} features, "
+                              f"the file declares {pre.featurizer!r}")
+    if expected_L is not None and L != int(expected_L):
+        raise CheckpointError(f"{path}: model expects windows of L={L} poses, caller uses L={expected_L}")
+    if expected_rate_hz is not None and abs(rate_hz - float(expected_rate_hz)) > 1e-9:
+        raise CheckpointError(f"{path}: model expects poses at {rate_hz} Hz, caller uses {expected_rate_hz} Hz")
+    try:
+        model = build_model(kind, L, **meta.get("architecture", {}))
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: invalid architecture {meta.get('architecture')}: {exc}") from None
+    try:
+        state = load_file(str(path))
+    except Exception as exc:
+        raise CheckpointError(f"{path}: cannot read the weights (truncated or corrupt?): {exc}") from None
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: weights do not match a {kind} model with architecture "
+                              f"{meta.get('architecture')}: {exc}") from None
+    n_params = count_parameters(model)
+    if meta.get("n_params") != n_params:
+        raise CheckpointError(f"{path}: declares {meta.get('n_params')} parameters, model has {n_params}")
+    model.eval()
+    return LoadedCheckpoint(model, pre, meta)
+
+
+class NetworkDetector:
+    """A trained network behind the :class:`Detector` interface (threshold 0.5)."""
+
+    threshold = 0.5
+
+    def __init__(self, model: torch.nn.Module, preprocessor: Preprocessor, kind: str,
+                 meta: dict | None = None, name: str | None = None):
+        self.model = model.eval()
+        self.preprocessor = preprocessor
+        self.kind = kind
+        self.meta = meta or {}
+        self.name = name or DISPLAY_NAMES[kind]
+        self.L = preprocessor.L
+        self.rate_hz = preprocessor.rate_hz
+        self.n_params = count_parameters(model)
+
+    def predict_proba(self, X) -> np.ndarray:
+        X = check_windows(X, self.L)
+        if len(X) == 0:
+            return np.zeros(0, dtype=np.float32)
+        features = torch.from_numpy(self.preprocessor.transform(X))
+        with torch.inference_mode():
+            return torch.sigmoid(self.model(features)).numpy().astype(np.float32, copy=False)
+
+    score = predict_proba
+
+    def predict(self, X) -> np.ndarray:
+        return (self.predict_proba(X) >= self.threshold).astype(np.uint8)
+
+
+def shipped_model_files(models_dir=None) -> list[Path]:
+    """Shipped network checkpoints and fitted baselines (``*.safetensors``, ``*.json``), sorted."""
+    d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
+    if not d.is_dir():
+        return []
+    return sorted([*d.glob("*.safetensors"), *d.glob("*.json")])
+
+
+def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz: float | None = None,
+                  models_dir=None):
+    """A :class:`Detector` from a checkpoint/baseline file, or a shipped model's name (e.g. "lstm").
+
+    Names are looked up as ``<models_dir>/<name>.safetensors`` then ``<name>.json`` (default
+    models_dir: the package's ``models/`` directory).
+    """
+    path = Path(path_or_name)
+    if not path.is_file():
+        d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
+        candidates = [d / f"{path_or_name}.safetensors", d / f"{path_or_name}.json"]
+        found = [c for c in candidates if c.is_file()]
+        if not found:
+            available = ", ".join(p.stem for p in shipped_model_files(d)) or "none"
+            hint = (" (a baseline must be fitted first: `minicity evaluate` fits it on the val split)"
+                    if str(path_or_name) in BASELINE_KINDS else "")
+            raise FileNotFoundError(f"no model file or shipped model named {str(path_or_name)!r}"
+                                    f"{hint}; shipped models in {d}: {available}")
+        path = found[0]
+    if path.suffix == ".json":
+        try:
+            detector = ThresholdBaseline.load(path)
+        except ValueError as exc:
+            raise CheckpointError(str(exc)) from None
+        if not detector.fitted:
+            raise CheckpointError(f"{path}: baseline has no fitted threshold")
+        if expected_L is not None and detector.L != int(expected_L):
+            raise CheckpointError(f"{path}: baseline expects L={detector.L}, caller uses L={expected_L}")
+        if expected_rate_hz is not None and abs(detector.rate_hz - float(expected_rate_hz)) > 1e-9:
+            raise CheckpointError(f"{path}: baseline expects {detector.rate_hz} Hz, caller uses {expected_rate_hz} Hz")
+        return detector
+    loaded = load_checkpoint(path, expected_L, expected_rate_hz)
+    return NetworkDetector(loaded.model, loaded.preprocessor, loaded.meta["kind"], loaded.meta)

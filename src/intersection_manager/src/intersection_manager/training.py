@@ -1,0 +1,247 @@
+"""Training of the FailureNet networks and MLP baselines (a plain, readable loop), and dataset I/O.
+
+Dataset I/O (:func:`load_manifest`, :func:`load_split`) is the one place this package reads the
+dataset format written by ``minicity dataset``: a directory with ``manifest.json`` and
+``{train,val,test}.npz`` holding X float32 [N, L, 3], y uint8 [N], mode uint8 [N], run int32 [N],
+t_end float64 [N].
+
+Training: Adam on BCE-with-logits, minibatches in a seeded random order, early stopping on the
+validation loss (or accuracy) with the best weights restored, deterministic on CPU.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from failure_injection.modes import MODES
+from intersection_manager.checkpoint import save_checkpoint
+from intersection_manager.models import FEATURIZER_OF, MODEL_KINDS, architecture_of, build_model
+from intersection_manager.preprocessing import Preprocessor
+
+SPLITS = ("train", "val", "test")
+ARRAYS = {"X": np.float32, "y": np.uint8, "mode": np.uint8, "run": np.int32, "t_end": np.float64}
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
+COMMON_KEYS = ("seed", "epochs", "batch_size", "lr", "weight_decay", "grad_clip", "patience",
+               "early_stopping", "num_threads", "deterministic", "anchor", "progress")
+
+
+# ----------------------------------------------------------------------------- dataset I/O
+
+def load_manifest(dataset_dir) -> dict:
+    """The dataset's ``manifest.json`` (checked: version 1, L, rate_hz, modes, sha256)."""
+    path = Path(dataset_dir) / "manifest.json"
+    if not Path(dataset_dir).is_dir():
+        raise FileNotFoundError(f"dataset directory not found: {dataset_dir}")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing (is {dataset_dir} a dataset made by `minicity dataset`?)")
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid json ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path}: expected a json object")
+    missing = [k for k in ("version", "L", "rate_hz", "modes", "sha256") if k not in manifest]
+    if missing:
+        raise ValueError(f"{path}: missing keys {missing}")
+    if manifest["version"] != 1:
+        raise ValueError(f"{path}: dataset format version {manifest['version']!r} not supported (expected 1)")
+    if list(manifest["modes"]) != list(MODES):
+        raise ValueError(f"{path}: modes {manifest['modes']} differ from failure_injection.modes.MODES {list(MODES)}")
+    if int(manifest["L"]) != manifest["L"] or manifest["L"] < 2 or not float(manifest["rate_hz"]) > 0:
+        raise ValueError(f"{path}: invalid L={manifest['L']!r} or rate_hz={manifest['rate_hz']!r}")
+    return manifest
+
+
+def load_split(dataset_dir, split: str, with_arrays: bool = False):
+    """(X float32 [N, L, 3], y uint8 [N], mode uint8 [N]) of one split; all five arrays as a dict
+    instead if ``with_arrays``. Errors name the file and the problem."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    manifest = load_manifest(dataset_dir)
+    path = Path(dataset_dir) / f"{split}.npz"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing split file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            missing = [k for k in ARRAYS if k not in npz.files]
+            if missing:
+                raise ValueError(f"{path}: missing arrays {missing} (has {npz.files})")
+            arrays = {k: npz[k] for k in ARRAYS}
+    except ValueError:
+        raise
+    except Exception as exc:  # zipfile / npy header errors on truncated files
+        raise ValueError(f"{path}: unreadable npz ({type(exc).__name__}: {exc})") from None
+    X, n, L = arrays["X"], len(arrays["X"]), int(manifest["L"])
+    if X.ndim != 3 or X.shape[1:] != (L, 3):
+        raise ValueError(f"{path}: X has shape {X.shape}, expected [N, {L}, 3] (manifest L={L})")
+    for k, dtype in ARRAYS.items():
+        if arrays[k].dtype != dtype:
+            raise ValueError(f"{path}: {k} has dtype {arrays[k].dtype}, expected {np.dtype(dtype)}")
+        if k != "X" and arrays[k].shape != (n,):
+            raise ValueError(f"{path}: {k} has shape {arrays[k].shape}, expected ({n},)")
+    if not np.isfinite(X).all():
+        raise ValueError(f"{path}: X contains NaN or inf")
+    if n and (arrays["mode"].max() >= len(MODES) or arrays["y"].max() > 1):
+        raise ValueError(f"{path}: mode must index MODES (< {len(MODES)}) and y must be 0/1")
+    expected_y = (arrays["mode"] != 0).astype(np.uint8)
+    if not np.array_equal(arrays["y"], expected_y):
+        raise ValueError(f"{path}: labels y disagree with modes (y must be 1 exactly for non-nominal modes)")
+    if with_arrays:
+        return arrays
+    return X, arrays["y"], arrays["mode"]
+
+
+# ----------------------------------------------------------------------------- configuration
+
+def load_train_config(path=None) -> dict:
+    """The raw train.yaml document (default: the package's config/train.yaml)."""
+    path = Path(path) if path else DEFAULT_CONFIG
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"training config not found: {path}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: invalid yaml ({exc})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("common"), dict) or not isinstance(doc.get("models"), dict):
+        raise ValueError(f"{path}: expected mappings `common` and `models`")
+    return doc
+
+
+def resolve_config(kind: str, config_path=None, overrides: dict | None = None) -> dict:
+    """``common`` overlaid with ``models[kind]`` and then ``overrides`` (e.g. seed/epochs from the CLI)."""
+    if kind not in MODEL_KINDS:
+        raise ValueError(f"unknown model type {kind!r}; expected one of {', '.join(MODEL_KINDS)}")
+    doc = load_train_config(config_path)
+    resolved = {**doc["common"], **(doc["models"].get(kind) or {}),
+                **{k: v for k, v in (overrides or {}).items() if v is not None}}
+    missing = [k for k in COMMON_KEYS if k not in resolved]
+    if missing:
+        raise ValueError(f"{config_path or DEFAULT_CONFIG}: missing training keys {missing}")
+    if resolved["early_stopping"] not in ("val_loss", "val_accuracy"):
+        raise ValueError(f"early_stopping must be val_loss or val_accuracy, got {resolved['early_stopping']!r}")
+    resolved["kind"] = kind
+    return resolved
+
+
+def set_determinism(seed: int, num_threads: int, deterministic: bool = True) -> None:
+    """Seed torch and numpy, fix the CPU thread count, and request deterministic kernels."""
+    torch.manual_seed(int(seed))
+    np.random.seed(int(seed) % 2 ** 32)
+    torch.set_num_threads(int(num_threads))
+    torch.use_deterministic_algorithms(bool(deterministic))
+
+
+# ----------------------------------------------------------------------------- training loop
+
+def _loss_and_accuracy(model, features, labels, batch_size: int = 4096) -> tuple[float, float]:
+    model.eval()
+    loss_sum, correct = 0.0, 0
+    with torch.inference_mode():
+        for i in range(0, len(labels), batch_size):
+            logits = model(features[i:i + batch_size])
+            yb = labels[i:i + batch_size]
+            loss_sum += torch.nn.functional.binary_cross_entropy_with_logits(logits, yb, reduction="sum").item()
+            correct += ((logits >= 0).float() == yb).sum().item()
+    return loss_sum / len(labels), correct / len(labels)
+
+
+def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> Path:
+    """Train ``kind`` on ``dataset_dir`` and write ``out_dir/<kind>.safetensors``; returns its path.
+
+    Also writes ``<kind>.train.yaml`` (the resolved config) and ``<kind>.history.json`` (per-epoch
+    losses and accuracies). ``config`` is a resolved config (:func:`resolve_config`); default: the
+    package's train.yaml.
+    """
+    from tqdm import tqdm
+
+    cfg = dict(config) if config is not None else resolve_config(kind)
+    cfg["kind"] = kind
+    manifest = load_manifest(dataset_dir)
+    L, rate_hz = int(manifest["L"]), float(manifest["rate_hz"])
+    X_train, y_train, _ = load_split(dataset_dir, "train")
+    X_val, y_val, _ = load_split(dataset_dir, "val")
+    if len(X_train) == 0 or len(X_val) == 0:
+        raise ValueError(f"{dataset_dir}: training needs non-empty train and val splits "
+                         f"(got {len(X_train)} and {len(X_val)} windows)")
+
+    prev_deterministic = torch.are_deterministic_algorithms_enabled()
+    set_determinism(cfg["seed"], cfg["num_threads"], cfg["deterministic"])
+    try:
+        pre = Preprocessor(FEATURIZER_OF[kind], L, rate_hz, cfg["anchor"]).fit(X_train)
+        f_train = torch.from_numpy(pre.transform(X_train))
+        f_val = torch.from_numpy(pre.transform(X_val))
+        t_train = torch.from_numpy(y_train.astype(np.float32))
+        t_val = torch.from_numpy(y_val.astype(np.float32))
+
+        arch = architecture_of(kind, cfg)
+        model = build_model(kind, L, **arch)
+        optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]),
+                                     weight_decay=float(cfg["weight_decay"]))
+        generator = torch.Generator().manual_seed(int(cfg["seed"]))
+        batch_size, n = int(cfg["batch_size"]), len(t_train)
+        by_accuracy = cfg["early_stopping"] == "val_accuracy"
+
+        best_key, best_state, best_epoch, history = None, None, -1, []
+        start = time.perf_counter()
+        bar = tqdm(range(int(cfg["epochs"])), desc=f"train {kind}", disable=not cfg["progress"],
+                   dynamic_ncols=True, leave=True)
+        for epoch in bar:
+            model.train()
+            loss_sum, correct = 0.0, 0
+            for idx in torch.randperm(n, generator=generator).split(batch_size):
+                xb, yb = f_train[idx], t_train[idx]
+                logits = model(xb)
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, yb)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg["grad_clip"]:
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
+                optimizer.step()
+                loss_sum += loss.item() * len(idx)
+                correct += ((logits.detach() >= 0).float() == yb).sum().item()
+            val_loss, val_acc = _loss_and_accuracy(model, f_val, t_val)
+            row = {"epoch": epoch, "train_loss": loss_sum / n, "train_accuracy": correct / n,
+                   "val_loss": val_loss, "val_accuracy": val_acc}
+            history.append(row)
+            key = (-val_acc, val_loss) if by_accuracy else (val_loss,)
+            if best_key is None or key < best_key:
+                best_key, best_epoch = key, epoch
+                best_state = copy.deepcopy(model.state_dict())
+            bar.set_postfix(loss=f"{row['train_loss']:.3f}", acc=f"{row['train_accuracy']:.3f}",
+                            val_loss=f"{val_loss:.3f}", val_acc=f"{val_acc:.3f}")
+            if epoch - best_epoch >= int(cfg["patience"]):
+                break
+        bar.close()
+        seconds = time.perf_counter() - start
+        model.load_state_dict(best_state)
+        train_loss, train_acc = _loss_and_accuracy(model, f_train, t_train)
+        val_loss, val_acc = _loss_and_accuracy(model, f_val, t_val)
+    finally:
+        torch.use_deterministic_algorithms(prev_deterministic)
+
+    summary = {"best_epoch": best_epoch, "epochs_run": len(history), "seconds": round(seconds, 3),
+               "train_loss": train_loss, "train_accuracy": train_acc, "val_loss": val_loss,
+               "val_accuracy": val_acc, "seed": int(cfg["seed"]), "n_train": n, "n_val": len(t_val),
+               "dataset": str(dataset_dir)}
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = save_checkpoint(out_dir / f"{kind}.safetensors", model, kind, arch, pre,
+                           manifest["sha256"], summary)
+    (out_dir / f"{kind}.train.yaml").write_text(
+        f"# resolved training config of {path.name} (data sha256 {manifest['sha256']})\n"
+        + yaml.safe_dump(cfg, sort_keys=False))
+    (out_dir / f"{kind}.history.json").write_text(json.dumps({"summary": summary, "epochs": history}, indent=1) + "\n")
+    return path
+
+
+def accuracy(pred, y) -> float:
+    """Fraction of ``pred == y`` (NaN for empty input)."""
+    pred, y = np.asarray(pred), np.asarray(y)
+    return float((pred == y).mean()) if len(y) else math.nan
