@@ -6,6 +6,8 @@ catkin_python_setup()
 catkin_package()
 
 catkin_install_python(PROGRAMS
+  nodes/autonomy
   nodes/command_mux
+  nodes/lane_detector
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

@@ -1,0 +1,61 @@
+<?xml version="1.0"?>
+<!-- One MiniCity car's onboard stack in its namespace:
+     camera -> lane_detector -> autonomy (planner + controller) -> noisy_driver -> command_mux -> motor driver,
+     with failure_manager publishing the ground-truth failure status every part reads.
+     sim:=true talks to the SIL (sil.launch); sim:=false to the real camera and motor driver topics. -->
+<launch>
+  <arg name="car" default="car1" doc="car name = namespace = mocap rigid body name"/>
+  <arg name="sim" default="true" doc="true: SIL topics; false: the car's real camera and motor driver"/>
+  <arg name="failure" default="nominal" doc="nominal | periodic | lane_shift | speeding | manual"/>
+  <arg name="profile" default="" doc="failure profile name or yaml path (default: the mode's profile)"/>
+  <arg name="seed" default="0" doc="seed of the run's drawn parameters, routes and noise"/>
+  <arg name="map" default="minicity"/>
+  <arg name="joystick" default="false" doc="start joy_teleop (a person drives through the mux's teleop input)"/>
+  <arg name="joy_device" default="" doc="Linux input device for joy_reader (e.g. /dev/input/event3); empty: use an external joy node"/>
+  <arg name="mocap_topic" default="/vrpn_client_node/$(arg car)/pose"/>
+  <arg name="hw_camera_topic" default="camera/image_raw" doc="real camera driver topic (sim:=false)"/>
+  <arg name="hw_motor_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0" doc="real motor driver input (sim:=false)"/>
+
+  <group ns="$(arg car)">
+    <node pkg="failure_injection" type="failure_manager" name="failure_manager" output="screen" required="true">
+      <param name="vehicle_id" value="$(arg car)"/>
+      <param name="mode" value="$(arg failure)"/>
+      <param name="profile" value="$(arg profile)"/>
+      <param name="seed" value="$(arg seed)"/>
+    </node>
+
+    <node pkg="minicity_autonomy" type="lane_detector" name="lane_detector" output="screen">
+      <rosparam command="load" file="$(find minicity_autonomy)/config/lane_detector.yaml"/>
+      <remap unless="$(arg sim)" from="camera/image_raw" to="$(arg hw_camera_topic)"/>
+    </node>
+
+    <node pkg="minicity_autonomy" type="autonomy" name="autonomy" output="screen">
+      <rosparam command="load" file="$(find minicity_autonomy)/config/autonomy.yaml"/>
+      <rosparam command="load" file="$(find minicity_autonomy)/config/planner.yaml" ns="planner"/>
+      <rosparam command="load" file="$(find minicity_autonomy)/config/controller.yaml" ns="controller"/>
+      <rosparam command="load" file="$(find minicity_autonomy)/config/limits.yaml" ns="limits"/>
+      <param name="map" value="$(arg map)"/>
+      <param name="seed" value="$(arg seed)"/>
+      <remap from="localization" to="$(arg mocap_topic)"/>
+    </node>
+
+    <node pkg="failure_injection" type="noisy_driver" name="noisy_driver" output="screen">
+      <param name="seed" value="$(arg seed)"/>
+    </node>
+
+    <node pkg="minicity_autonomy" type="command_mux" name="command_mux" output="screen" required="true">
+      <rosparam command="load" file="$(find minicity_autonomy)/config/mux.yaml"/>
+      <rosparam command="load" file="$(find minicity_autonomy)/config/limits.yaml" ns="limits"/>
+      <remap unless="$(arg sim)" from="ackermann_cmd" to="$(arg hw_motor_topic)"/>
+    </node>
+
+    <group if="$(arg joystick)">
+      <node pkg="failure_injection" type="joy_teleop" name="joy_teleop" output="screen">
+        <rosparam command="load" file="$(find failure_injection)/config/teleop.yaml"/>
+      </node>
+      <node unless="$(eval joy_device == '')" pkg="failure_injection" type="joy_reader" name="joy_reader" output="screen">
+        <param name="device" value="$(arg joy_device)"/>
+      </node>
+    </group>
+  </group>
+</launch>

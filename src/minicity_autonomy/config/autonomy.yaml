@@ -1,0 +1,7 @@
+# Planner + controller node (nodes/autonomy). planner.yaml, controller.yaml and limits.yaml are
+# loaded under ~planner, ~controller and ~limits.
+rate: 20.0                 # Hz, planning and control rate (default 20; the batch SIL uses the same period)
+map: minicity              # HD map name or yaml path (default minicity)
+localization:
+  body_offset_x: 0.165     # m, mocap rigid-body origin ahead of base_link (rear axle) (default 0.165)
+  speed_window: 0.1        # s, speed is estimated from the pose this long ago (default 0.1)
