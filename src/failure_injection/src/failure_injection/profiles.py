@@ -1,0 +1,157 @@
+"""Failure profiles: per-mode parameter RANGES that each run draws from (domain randomization).
+
+A profile is ``config/profiles/<name>.yaml``::
+
+    mode: periodic                 # one of failure_injection.modes.MODES
+    description: free text
+    collision_avoidance: false     # keep distance to perceived cars ahead
+    ignore_traffic_rules: true     # drive through stop lines / warnings
+    parameters:                    # name: [low, high] (uniform draw) or a single number (fixed)
+      desired_speed: [0.27, 0.33]
+
+Parameter names, units and the bounds a profile may use are in :data:`PARAMETERS`; anything else,
+or a value outside the bounds, is a ValueError naming the file and the parameter. Parameters a
+profile does not list keep the library defaults.
+"""
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from failure_injection.modes import MODES, is_unsafe
+
+PROFILES_DIR = Path(__file__).resolve().parents[2] / "config" / "profiles"
+
+# name: (unit, lowest allowed, highest allowed, meaning)
+PARAMETERS = {
+    # planner
+    "desired_speed": ("m/s", 0.05, 1.0, "planner's nominal desired speed (0.3 nominal, 0.5 speeding)"),
+    # controller
+    "steering_gain": ("-", 0.5, 2.0, "pure-pursuit steering gain"),
+    "lookahead_time": ("s", 0.0, 2.0, "pure-pursuit lookahead growth with speed"),
+    "speed_kp": ("(m/s)/(m/s)", 0.0, 2.0, "speed PI proportional gain"),
+    "speed_ki": ("(m/s)/m", 0.0, 2.0, "speed PI integral gain"),
+    # noisy driver (periodic control failure; small white noise for nominal runs)
+    "steering_amplitude": ("rad", 0.0, 0.42, "A_delta, periodic steering noise amplitude"),
+    "steering_period": ("s", 0.5, 20.0, "T_delta, periodic steering noise period"),
+    "speed_noise_low": ("m/s", -0.3, 0.3, "a, lower bound of the held speed noise A_v"),
+    "speed_noise_high": ("m/s", -0.3, 0.5, "b, upper bound of the held speed noise A_v"),
+    "speed_hold": ("s", 0.2, 20.0, "T_v, hold time of each speed noise draw"),
+    "steering_noise_std": ("rad", 0.0, 0.1, "white steering noise per command"),
+    "speed_noise_std": ("m/s", 0.0, 0.1, "white speed noise per command"),
+    # lane detection offset
+    "lane_offset": ("m", -0.25, 0.25, "s_bar, lateral shift of each outer lane line (+ left); centreline moves ~s_bar/2"),
+    # synthetic reckless driver (manual mode in SIL)
+    "reckless_reaction_delay": ("s", 0.0, 1.5, "delay between a steering decision and the car"),
+    "reckless_steering_gain": ("-", 0.5, 4.0, "over-steer factor on pure-pursuit geometry"),
+    "reckless_lookahead": ("m", 0.2, 2.0, "how far down the road the driver looks"),
+    "reckless_steering_update_period": ("s", 0.05, 2.0, "stick sample-and-hold period"),
+    "reckless_steering_jitter": ("rad", 0.0, 0.3, "std of the error on each stick update"),
+    "reckless_throttle_base": ("m/s", 0.1, 1.0, "base speed"),
+    "reckless_burst_rate": ("1/s", 0.0, 5.0, "rate of throttle bursts"),
+    "reckless_burst_duration": ("s", 0.0, 5.0, "duration of a throttle burst"),
+    "reckless_burst_amplitude": ("m/s", 0.0, 0.8, "maximum extra speed of a burst"),
+    "reckless_lift_amplitude": ("m/s", 0.0, 0.5, "maximum throttle lift between bursts"),
+}
+FLAGS = ("collision_avoidance", "ignore_traffic_rules")
+
+
+@dataclass
+class Profile:
+    name: str
+    mode: str
+    path: str
+    parameters: dict  # name -> (low, high); low == high for fixed values
+    collision_avoidance: bool = True
+    ignore_traffic_rules: bool = False
+    description: str = ""
+
+    @property
+    def unsafe(self) -> bool:
+        return is_unsafe(self.mode)
+
+
+def available_profiles() -> list:
+    return sorted(p.stem for p in PROFILES_DIR.glob("*.yaml"))
+
+
+def _resolve(name_or_path) -> Path:
+    p = Path(str(name_or_path)).expanduser()
+    if p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
+        if not p.is_file():
+            raise FileNotFoundError(f"failure profile file not found: {p}")
+        return p
+    path = PROFILES_DIR / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise ValueError(f"unknown failure profile {str(name_or_path)!r}; available: {', '.join(available_profiles())} "
+                         f"(in {PROFILES_DIR}), or pass a path to a profile yaml")
+    return path
+
+
+def load_profile(name_or_path) -> Profile:
+    """Load and validate a profile by name (config/profiles/<name>.yaml) or path."""
+    path = _resolve(name_or_path)
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid yaml: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: expected a mapping with mode, parameters, ...")
+    unknown = sorted(set(doc) - {"mode", "description", "parameters", *FLAGS})
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {unknown}; expected mode, description, parameters, {', '.join(FLAGS)}")
+    mode = doc.get("mode")
+    if mode not in MODES:
+        raise ValueError(f"{path}: mode {mode!r} is not one of {', '.join(MODES)}")
+    unsafe = is_unsafe(mode)
+    flags = {"collision_avoidance": not unsafe, "ignore_traffic_rules": unsafe}  # paper: failing cars lose both
+    for flag in FLAGS:
+        if flag in doc:
+            if not isinstance(doc[flag], bool):
+                raise ValueError(f"{path}: {flag} must be true or false, got {doc[flag]!r}")
+            flags[flag] = doc[flag]
+    raw = doc.get("parameters") or {}
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: parameters must be a mapping name: [low, high] or name: value")
+    parameters = {}
+    for name, spec in raw.items():
+        if name not in PARAMETERS:
+            raise ValueError(f"{path}: unknown parameter {name!r}; known parameters: {', '.join(PARAMETERS)}")
+        unit, lo_ok, hi_ok, _ = PARAMETERS[name]
+        if isinstance(spec, (int, float)) and not isinstance(spec, bool):
+            low = high = float(spec)
+        elif (isinstance(spec, list) and len(spec) == 2
+              and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec)):
+            low, high = float(spec[0]), float(spec[1])
+        else:
+            raise ValueError(f"{path}: parameter {name}: expected a number or [low, high], got {spec!r}")
+        if low > high:
+            raise ValueError(f"{path}: parameter {name}: low {low} > high {high}")
+        if low < lo_ok or high > hi_ok:
+            raise ValueError(f"{path}: parameter {name}: range [{low}, {high}] {unit} is outside the allowed "
+                             f"[{lo_ok}, {hi_ok}] {unit}")
+        parameters[name] = (low, high)
+    if "speed_noise_low" in parameters and "speed_noise_high" in parameters:
+        if parameters["speed_noise_low"][1] > parameters["speed_noise_high"][0]:
+            raise ValueError(f"{path}: parameters speed_noise_low and speed_noise_high: every draw must give "
+                             f"a <= b, so max(speed_noise_low) must be <= min(speed_noise_high)")
+    return Profile(path.stem, mode, str(path), parameters, flags["collision_avoidance"],
+                   flags["ignore_traffic_rules"], str(doc.get("description", "")))
+
+
+def draw_parameters(profile: Profile, rng: np.random.Generator) -> dict:
+    """One run's parameters: each range drawn uniformly (seeded), plus the profile's flags."""
+    drawn = {name: float(rng.uniform(low, high)) if high > low else low
+             for name, (low, high) in profile.parameters.items()}
+    drawn["collision_avoidance"] = profile.collision_avoidance
+    drawn["ignore_traffic_rules"] = profile.ignore_traffic_rules
+    return drawn
+
+
+def flat_parameters(drawn: dict) -> tuple:
+    """(names, values) sorted by name for the FailureStatus message; booleans become 1.0 / 0.0."""
+    names = sorted(drawn)
+    return names, [float(drawn[n]) for n in names]

@@ -1,0 +1,10 @@
+# Motion controller of a MiniCity car: pure-pursuit steering on the planned path + PI speed control.
+wheelbase: 0.33              # m, front-to-rear axle distance used by pure pursuit (default 0.33)
+lookahead_min: 0.25          # m, shortest lookahead distance (default 0.25)
+lookahead_max: 0.8           # m, longest lookahead distance (default 0.8)
+lookahead_time: 0.8          # s, lookahead grows with speed: L = clip(lookahead_min + lookahead_time*v) (default 0.8)
+steering_gain: 1.0           # -, multiplies the pure-pursuit steering angle (1 = geometric pure pursuit)
+speed_kp: 0.5                # (m/s)/(m/s), proportional gain on speed error (default 0.5)
+speed_ki: 0.3                # (m/s)/m, integral gain on speed error (default 0.3)
+speed_integral_limit: 0.3    # m/s, anti-windup bound on the integral term's contribution (default 0.3)
+speed_ramp: 1.0              # m/s^2, rate at which the speed set-point may rise (default 1.0; falls are immediate)

@@ -1,0 +1,37 @@
+# Planner of a MiniCity car: route on the map's lane graph, lane-centre path fused from detected
+# lines and the HD map, and a speed profile (turns, stop lines, car ahead).
+desired_speed: 0.3           # m/s, nominal cruise speed (failure injection sets 0.5 for speeding)
+respect_speed_limit: true    # cap at the map lane's speed_limit unless ignore_traffic_rules
+ignore_traffic_rules: false  # true: drive through stop lines (failing cars)
+collision_avoidance: true    # false: do not slow for cars ahead (failing cars)
+# route
+route_mode: scripted         # scripted: cycle route_turns at each intersection | random: seeded random turns
+route_turns: [left, straight, right]   # turn sequence for scripted routes
+route_horizon: 4             # lanes kept planned ahead of the car
+# path
+path_length: 2.0             # m of path ahead of the car
+path_step: 0.05              # m between path points
+path_behind: 0.2             # m of path kept behind the car (pure pursuit needs the nearest point)
+detection_weight: 1.0        # 0..1, share of the detected-lane lateral correction applied to the map path
+detection_min_confidence: 0.3  # below this a detection is ignored (map only)
+intersection_fade: 0.3       # m, the detected correction fades to 0 over this distance into the box
+# speed
+max_lateral_accel: 0.06      # m/s^2, turn speed v = sqrt(a/curvature) (0.3 m/s needs curvature < 0.67 1/m)
+min_turn_speed_ratio: 0.75   # -, turns never slow below this fraction of desired_speed
+min_speed: 0.1               # m/s, slowest non-zero planned speed (below it the car stops)
+curvature_preview: 0.8       # m ahead over which the tightest curvature sets the speed
+stop_decel: 0.4              # m/s^2, comfortable deceleration for stop lines and cars ahead
+stop_line_margin: 0.45       # m, the pose (rear axle) stops this far before the stop line (front bumper ~0.42 m ahead)
+stop_tolerance: 0.06         # m, within this of the stop point counts as stopped at the line
+stop_dwell: 1.0              # s, all-way-stop: wait at least this long at the line
+stop_dwell_jitter: 0.5       # s, extra random wait U[0, jitter] (breaks ties between cars)
+stop_max_wait: 6.0           # s, after this the yield-to-the-right rule is dropped (deadlock breaker)
+# other cars (perceived by the car's own sensors, relative positions in base_link)
+sensor_range: 2.5            # m, perceived cars farther away are ignored
+sensor_fov: 2.1              # rad, full field of view centred on the heading
+car_length: 0.5             # m, bumper-to-bumper length used for gaps
+corridor_half_width: 0.25    # m, a car within this lateral distance of our path is "ahead"
+min_gap: 0.35                # m, standstill gap to the car ahead
+time_gap: 1.0                # s, gap grows with speed
+# localization
+localization_timeout: 0.5    # s, an older pose makes the planner stop

@@ -1,0 +1,583 @@
+"""Planner of a MiniCity car (pure Python, no ROS): route, lane-centre path and speed.
+
+* **Route** - a list of lane ids through the map's successor graph, extended as the car drives:
+  ``scripted`` cycles ``route_turns`` (left, straight, right) at each intersection, ``random``
+  picks successors with the seeded rng.
+* **Path** - the HD-map centreline of the route ahead, laterally corrected by the lane centre the
+  detector sees (mid-line of the left/right lines, or one line +- half a lane width). Inside the
+  intersection box there are no lines, so the map alone is used there. Localization is the
+  car's pose (simulated GPS from mocap); a stale or missing pose makes the planner stop.
+* **Speed** - ``desired_speed`` (0.3 m/s nominal), capped by the lane speed limit, slower in tight
+  turns (v = sqrt(a_lat / curvature)), stopping at the stop line unless the intersection admits the
+  car (without an intersection manager: all-way stop - stop, wait, go when the box is clear as
+  perceived by the car's own sensors, yielding to the right), and keeping distance to a perceived
+  car ahead. ``ignore_traffic_rules`` and ``collision_avoidance`` are switched by failure injection.
+
+Perceived cars are relative positions ``(x, y[, yaw])`` in base_link, as the car's own sensors
+would report them; the planner never looks at other cars' global state.
+"""
+import math
+import os
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import yaml
+
+DEFAULT_PLANNER_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "planner.yaml")
+ROLES = ("left", "right", "center")
+
+# stop reasons
+LOCALIZATION = "localization"
+STOP_LINE = "stop_line"
+WAITING_PERMISSION = "waiting_permission"
+BOX_OCCUPIED = "box_occupied"
+YIELD = "yield"
+CAR_AHEAD = "car_ahead"
+NO_ROUTE = "no_route"
+
+
+@dataclass
+class PlannerParams:
+    """Planner parameters; defaults mirror config/planner.yaml (units there)."""
+
+    desired_speed: float = 0.3
+    respect_speed_limit: bool = True
+    ignore_traffic_rules: bool = False
+    collision_avoidance: bool = True
+    route_mode: str = "scripted"
+    route_turns: list = field(default_factory=lambda: ["left", "straight", "right"])
+    route_horizon: int = 4
+    path_length: float = 2.0
+    path_step: float = 0.05
+    path_behind: float = 0.2
+    detection_weight: float = 1.0
+    detection_min_confidence: float = 0.3
+    intersection_fade: float = 0.3
+    max_lateral_accel: float = 0.06
+    min_turn_speed_ratio: float = 0.75
+    min_speed: float = 0.1
+    curvature_preview: float = 0.8
+    stop_decel: float = 0.4
+    stop_line_margin: float = 0.45
+    stop_tolerance: float = 0.06
+    stop_dwell: float = 1.0
+    stop_dwell_jitter: float = 0.5
+    stop_max_wait: float = 6.0
+    sensor_range: float = 2.5
+    sensor_fov: float = 2.1
+    car_length: float = 0.5
+    corridor_half_width: float = 0.25
+    min_gap: float = 0.35
+    time_gap: float = 1.0
+    localization_timeout: float = 0.5
+
+    def __post_init__(self):
+        if self.route_mode not in ("scripted", "random"):
+            raise ValueError(f"planner: route_mode must be 'scripted' or 'random', got {self.route_mode!r}")
+        bad = [t for t in self.route_turns if t not in ("left", "straight", "right")]
+        if bad or not self.route_turns:
+            raise ValueError(f"planner: route_turns must be a non-empty list of left/straight/right, got {self.route_turns!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"planner: {f.name} must be a finite number >= 0, got {value!r}")
+        if self.path_step <= 0 or self.path_length <= self.path_step:
+            raise ValueError("planner: need 0 < path_step < path_length")
+        if not 0 <= self.detection_weight <= 1:
+            raise ValueError(f"planner: detection_weight must be in [0, 1], got {self.detection_weight}")
+        if self.route_horizon < 2:
+            raise ValueError("planner: route_horizon must be >= 2 lanes")
+
+    @classmethod
+    def from_dict(cls, values: dict, source: str = "<dict>"):
+        types = {f.name: f.type for f in fields(cls)}
+        unknown = sorted(set(values) - set(types))
+        if unknown:
+            raise ValueError(f"{source}: unknown planner parameter(s) {unknown}; known: {sorted(types)}")
+        kwargs = {}
+        for k, v in values.items():
+            default = getattr(cls, k, None) if k not in ("route_turns",) else None
+            if isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise ValueError(f"{source}: planner parameter {k} must be true or false, got {v!r}")
+                kwargs[k] = v
+            elif isinstance(default, float):
+                try:
+                    kwargs[k] = float(v)
+                except (TypeError, ValueError):
+                    raise ValueError(f"{source}: planner parameter {k} must be a number, got {v!r}") from None
+            elif isinstance(default, int):
+                kwargs[k] = int(v)
+            else:
+                kwargs[k] = v
+        try:
+            return cls(**kwargs)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+
+def load_planner_params(path: str = None, **overrides) -> PlannerParams:
+    path = os.path.abspath(path or DEFAULT_PLANNER_PATH)
+    with open(path) as f:
+        values = yaml.safe_load(f) or {}
+    values.update(overrides)
+    return PlannerParams.from_dict(values, source=path)
+
+
+@dataclass
+class PlanOutput:
+    path: np.ndarray  # [N,2] world frame, from slightly behind the car forward; None when stopped blind
+    desired_speed: float  # m/s
+    stop_reason: str = ""  # "" while driving; else why the planned speed is 0
+    lane_id: str = None
+    s: float = float("nan")  # m along lane_id
+    d: float = float("nan")  # m, lateral offset from the map centreline (+ left)
+    route: list = field(default_factory=list)  # lanes ahead, current first
+    next_turn: str = None  # left | straight | right at the next intersection
+    distance_to_stop_line: float = math.inf  # m
+    intersection_id: str = None  # intersection whose box the car is in
+    used_detection: bool = False
+    lane_correction: float = 0.0  # m, lateral correction applied from the detected lines (+ left)
+
+
+# ------------------------------------------------------------------------------------------------
+# geometry
+# ------------------------------------------------------------------------------------------------
+def _as_points(points) -> np.ndarray:
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] < 2:
+        raise ValueError(f"lane line points must be [N,2] (or [N,3]), got shape {arr.shape}")
+    return arr[:, :2]
+
+
+def polyline_normals(points: np.ndarray) -> np.ndarray:
+    """Unit left normals [N,2] of a polyline."""
+    tangent = np.gradient(points, axis=0) if len(points) > 1 else np.array([[1.0, 0.0]])
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    return np.column_stack((-tangent[:, 1], tangent[:, 0]))
+
+
+def offset_polyline(points: np.ndarray, d) -> np.ndarray:
+    """Shift a polyline laterally by ``d`` (m, + left of its direction; scalar or per point)."""
+    return points + np.asarray(d, dtype=float).reshape(-1, 1) * polyline_normals(points)
+
+
+def project_on_polyline(points: np.ndarray, polyline: np.ndarray) -> tuple:
+    """Station (m along ``polyline``) and signed lateral offset (+ left) of each point [K,2]."""
+    a, ab = polyline[:-1], np.diff(polyline, axis=0)
+    seg_len = np.maximum(np.linalg.norm(ab, axis=1), 1e-12)
+    cum = np.concatenate(([0.0], np.cumsum(seg_len)))
+    rel = points[:, None, :] - a[None]  # [K,S,2]
+    u = np.clip(np.einsum("ksj,sj->ks", rel, ab) / seg_len**2, 0.0, 1.0)
+    closest = a[None] + u[..., None] * ab[None]
+    dist = np.linalg.norm(points[:, None, :] - closest, axis=2)
+    i = np.argmin(dist, axis=1)
+    k = np.arange(len(points))
+    tx, ty = ab[i, 0] / seg_len[i], ab[i, 1] / seg_len[i]
+    rx, ry = rel[k, i, 0], rel[k, i, 1]
+    station = cum[i] + u[k, i] * seg_len[i]
+    lateral = tx * ry - ty * rx
+    return station, lateral
+
+
+def resample_polyline(points: np.ndarray, step: float) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate(([0.0], np.cumsum(seg)))
+    if s[-1] < 1e-9:
+        return points[:1].copy()
+    grid = np.arange(0.0, s[-1] + 1e-9, step)
+    return np.column_stack((np.interp(grid, s, points[:, 0]), np.interp(grid, s, points[:, 1])))
+
+
+def polyline_curvature(points: np.ndarray) -> np.ndarray:
+    """|curvature| (1/m) at each point of a polyline (finite differences)."""
+    if len(points) < 3:
+        return np.zeros(len(points))
+    d1 = np.gradient(points, axis=0)
+    d2 = np.gradient(d1, axis=0)
+    num = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    den = np.maximum(np.linalg.norm(d1, axis=1) ** 3, 1e-12)
+    return num / den
+
+
+def extract_lines(detection, min_confidence: float = 0.0) -> dict:
+    """Lane lines of a detection as {role: [N,2] base_link points}.
+
+    Accepts a mapping ``{role: points}`` or an object with ``.lines`` whose items carry ``role``
+    and ``points_base_link`` (or ``points``), as attributes or keys. Lines (or a whole detection)
+    below ``min_confidence`` and lines with fewer than 2 points are dropped.
+    """
+    if detection is None:
+        return {}
+    if isinstance(detection, dict) and "lines" not in detection:
+        items = [{"role": r, "points": p} for r, p in detection.items()]
+        overall = 1.0
+    else:
+        get = (lambda o, k, d=None: o.get(k, d)) if isinstance(detection, dict) else (lambda o, k, d=None: getattr(o, k, d))
+        items = get(detection, "lines", []) or []
+        overall = get(detection, "confidence", 1.0)
+        overall = 1.0 if overall is None else float(overall)
+    if overall < min_confidence:
+        return {}
+    lines = {}
+    for item in items:
+        get = (lambda k, d=None: item.get(k, d)) if isinstance(item, dict) else (lambda k, d=None: getattr(item, k, d))
+        role = get("role")
+        pts = get("points_base_link")
+        if pts is None:
+            pts = get("points")
+        conf = get("confidence", 1.0)
+        if role not in ROLES or pts is None or (conf is not None and float(conf) < min_confidence):
+            continue
+        pts = [(p.x, p.y) if hasattr(p, "x") else p for p in pts]
+        if len(pts) >= 2:
+            lines[role] = _as_points(pts)
+    return lines
+
+
+def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) -> np.ndarray:
+    """Ego-lane centreline [N,2] (base_link) from detected lines, or None.
+
+    Both ego-lane boundaries (``left``, ``right``): their mid-line over the forward range they share.
+    One boundary: that line shifted half a lane width towards the lane. As in
+    :mod:`minicity_autonomy.lane_detection`, the ``center`` (yellow) line is the ego lane's left
+    boundary under right-hand traffic; ``left`` stands in for it when no centre line is seen.
+    """
+    left = lines.get("center")
+    if left is None:
+        left = lines.get("left")
+    right = lines.get("right")
+    if left is not None and right is not None:
+        lo = max(left[:, 0].min(), right[:, 0].min())
+        hi = min(left[:, 0].max(), right[:, 0].max())
+        if hi - lo >= step:
+            xs = np.arange(lo, hi + 1e-9, step)
+            ol, orr = np.argsort(left[:, 0]), np.argsort(right[:, 0])
+            yl = np.interp(xs, left[ol, 0], left[ol, 1])
+            yr = np.interp(xs, right[orr, 0], right[orr, 1])
+            return np.column_stack((xs, 0.5 * (yl + yr)))
+        # no common forward range: fall back to the longer line
+        if np.ptp(left[:, 0]) >= np.ptp(right[:, 0]):
+            right = None
+        else:
+            left = None
+    if left is not None:
+        return offset_polyline(resample_polyline(left, step), -0.5 * lane_width)
+    if right is not None:
+        return offset_polyline(resample_polyline(right, step), 0.5 * lane_width)
+    return None
+
+
+def to_base_link(points, pose) -> np.ndarray:
+    x, y, yaw = pose[:3]
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = np.asarray(points, dtype=float)[:, :2] - (x, y)
+    return np.column_stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]))
+
+
+def to_world(points_bl, pose) -> np.ndarray:
+    x, y, yaw = pose[:3]
+    c, s = math.cos(yaw), math.sin(yaw)
+    p = np.asarray(points_bl, dtype=float)[:, :2]
+    return np.column_stack((x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]))
+
+
+def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, lateral_offset_m: float = 0.0,
+                   view_min: float = 0.2, view_max: float = 1.2, fov: float = 1.4, skip_mask=None) -> dict:
+    """SIL stand-in for the camera + detector: the ego lane's boundaries from the HD map, in base_link.
+
+    ``center`` (the yellow line, ego lane's left boundary) and ``right`` (the outer white line) are
+    the map centreline +- half a lane width, kept where they are ``view_min``..``view_max`` m ahead
+    inside the camera ``fov`` (rad) and not inside an intersection box (``skip_mask``, bool per
+    centreline point: no paint there). The lane-offset failure hook is the detector's
+    (:mod:`minicity_autonomy.lane_detection`): ``lateral_offset_m`` shifts the outer line only, so
+    the centreline the planner derives moves by about ``lateral_offset_m / 2``.
+    """
+    center = offset_polyline(centerline_world, 0.5 * lane_width)
+    right = offset_polyline(centerline_world, -0.5 * lane_width + lateral_offset_m)
+    out = {}
+    for role, line in (("center", center), ("right", right)):
+        bl = to_base_link(line, pose)
+        rng = np.hypot(bl[:, 0], bl[:, 1])
+        keep = (bl[:, 0] >= view_min) & (rng <= view_max) & (np.abs(np.arctan2(bl[:, 1], bl[:, 0])) <= fov / 2)
+        if skip_mask is not None:
+            keep &= ~np.asarray(skip_mask, bool)
+        if np.count_nonzero(keep) >= 2:
+            out[role] = bl[keep]
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# the planner
+# ------------------------------------------------------------------------------------------------
+class Planner:
+    """Route + path + speed planner for one car over a :class:`minicity_sim.map.CityMap`."""
+
+    def __init__(self, city_map, params: PlannerParams = None, rng: np.random.Generator = None, route=None):
+        self.map = city_map
+        self.params = params or PlannerParams()
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self._turn_index = 0
+        self.route = list(route) if route else []  # lane ids, route[0] = current lane
+        self._cache_key = None
+        self._approach = None  # state of the current stop-line approach
+        self._approach_of_lane = {a.lane_id: (iid, a) for iid, it in city_map.intersections.items()
+                                  for a in it.approaches}
+
+    # ---- route -----------------------------------------------------------------------------
+    def _next_lane(self, lane_id: str) -> str:
+        lane = self.map.lanes[lane_id]
+        if not lane.successors:
+            return None
+        if lane_id in self._approach_of_lane and len(lane.successors) > 1:
+            _, approach = self._approach_of_lane[lane_id]
+            if self.params.route_mode == "scripted":
+                turns = self.params.route_turns
+                for k in range(len(turns)):
+                    turn = turns[(self._turn_index + k) % len(turns)]
+                    if turn in approach.turns:
+                        self._turn_index += k + 1
+                        return approach.turns[turn]
+            return lane.successors[int(self.rng.integers(len(lane.successors)))]
+        return lane.successors[0] if len(lane.successors) == 1 else lane.successors[
+            int(self.rng.integers(len(lane.successors)))]
+
+    def _extend_route(self):
+        while len(self.route) < self.params.route_horizon:
+            nxt = self._next_lane(self.route[-1])
+            if nxt is None:
+                break
+            self.route.append(nxt)
+
+    def _localize(self, x: float, y: float, yaw: float):
+        """(s, d) on route[0], advancing the route as lanes are passed; re-routes when off route."""
+        if not self.route:
+            lane_id, _, _ = self.map.nearest_lane(x, y, yaw)
+            self.route = [lane_id]
+        self._extend_route()
+        s, d = self.map.frenet(self.route[0], x, y)
+        while len(self.route) > 1 and s > self.map.lanes[self.route[0]].length:
+            s_next, d_next = self.map.frenet(self.route[1], x, y)
+            if s_next < 0 and abs(d_next) > abs(d):
+                break
+            self.route.pop(0)
+            self._extend_route()
+            s, d = s_next, d_next
+        if abs(d) > self.map.lane_width * 2:
+            # far off the planned lanes (teleported, drove off): plan again from the nearest lane
+            self.route = []
+            lane_id, _, _ = self.map.nearest_lane(x, y, yaw)
+            self.route = [lane_id]
+            self._extend_route()
+            s, d = self.map.frenet(lane_id, x, y)
+        return s, d
+
+    def _route_polyline(self):
+        """Concatenated centreline of the route lanes with stations from the start of route[0]."""
+        key = tuple(self.route)
+        if key != self._cache_key:
+            pts, stations, in_box, offset = [], [], [], 0.0
+            for lid in self.route:
+                lane = self.map.lanes[lid]
+                start = 1 if pts else 0
+                pts.append(lane.centerline[start:])
+                stations.append(lane.s[start:] + offset)
+                in_box.append(np.full(len(lane.s) - start, lane.intersection_id is not None and lane.kind == "turn"))
+                offset += lane.length
+            self._cache_key = key
+            self._route_pts = np.vstack(pts)
+            self._route_s = np.concatenate(stations)
+            self._route_box = np.concatenate(in_box)
+        return self._route_pts, self._route_s, self._route_box
+
+    def _map_path(self, s0: float):
+        pts, st, box = self._route_polyline()
+        p = self.params
+        grid = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)
+        grid = np.clip(grid, st[0], st[-1])
+        path = np.column_stack((np.interp(grid, st, pts[:, 0]), np.interp(grid, st, pts[:, 1])))
+        # extrapolate before the route start along the first heading (a car just spawned before s=0)
+        before = grid < st[0] + 1e-9
+        if np.any(before) and s0 - p.path_behind < st[0]:
+            h = self.map.lanes[self.route[0]].headings[0]
+            raw = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)[before]
+            path[before] = pts[0] + np.outer(raw - st[0], (math.cos(h), math.sin(h)))
+        in_box = np.interp(grid, st, box.astype(float)) > 0.5
+        return path, grid, in_box
+
+    # ---- speed pieces ------------------------------------------------------------------------
+    def _turn_speed(self, path: np.ndarray, stations: np.ndarray, s0: float, desired: float) -> float:
+        p = self.params
+        ahead = (stations >= s0) & (stations <= s0 + p.curvature_preview)
+        if np.count_nonzero(ahead) < 3:
+            return desired
+        kappa = float(np.max(polyline_curvature(path)[ahead]))
+        if kappa < 1e-6:
+            return desired
+        return max(min(desired, math.sqrt(p.max_lateral_accel / kappa)), p.min_turn_speed_ratio * desired)
+
+    def _stop_speed(self, distance: float) -> float:
+        return math.sqrt(2.0 * self.params.stop_decel * max(distance, 0.0))
+
+    def _perceived_in_view(self, perceived_cars) -> np.ndarray:
+        if perceived_cars is None or len(perceived_cars) == 0:
+            return np.zeros((0, 2))
+        cars = np.atleast_2d(np.asarray(perceived_cars, dtype=float))[:, :2]
+        cars = cars[np.all(np.isfinite(cars), axis=1)]
+        rng = np.hypot(cars[:, 0], cars[:, 1])
+        bearing = np.abs(np.arctan2(cars[:, 1], cars[:, 0]))
+        return cars[(rng <= self.params.sensor_range) & (bearing <= self.params.sensor_fov / 2)]
+
+    def _follow_speed(self, path_bl: np.ndarray, cars_bl: np.ndarray, speed_now: float) -> float:
+        p = self.params
+        if len(cars_bl) == 0:
+            return math.inf
+        station, lateral = project_on_polyline(cars_bl, path_bl)
+        own_station, _ = project_on_polyline(np.zeros((1, 2)), path_bl)
+        along = station - own_station[0]
+        ahead = (along > 0) & (np.abs(lateral) <= p.corridor_half_width) & (cars_bl[:, 0] > 0)
+        if not np.any(ahead):
+            return math.inf
+        gap = float(np.min(along[ahead])) - p.car_length
+        # stop within the gap, never closer than min_gap; time gap softens the approach
+        return max(0.0, min(self._stop_speed(gap - p.min_gap), (gap - p.min_gap) / max(p.time_gap, 1e-3)))
+
+    def _box_and_right_of_way(self, iid: str, approach_lane: str, pose, cars_bl) -> str:
+        """'' if the car may enter intersection ``iid`` now, else BOX_OCCUPIED or YIELD."""
+        if len(cars_bl) == 0:
+            return ""
+        cars_w = to_world(cars_bl, pose)
+        for x, y in cars_w:
+            if self.map.in_intersection(x, y) == iid:
+                return BOX_OCCUPIED
+        if self._approach is not None and self._approach.get("waited", 0.0) > self.params.stop_max_wait:
+            return ""
+        my_heading = float(self.map.lanes[approach_lane].headings[-1])
+        for x, y in cars_w:
+            zone = self.map.entrance_zone_of(x, y)
+            if zone is None or zone[0] != iid or zone[1] == approach_lane:
+                continue
+            other = self.map.lanes[zone[1]]
+            s_other, _ = self.map.frenet(zone[1], x, y)
+            if other.length - s_other > self.params.stop_line_margin + 0.4:
+                continue  # not (yet) waiting at its stop line
+            rel = (float(other.headings[-1]) - my_heading + math.pi) % (2 * math.pi) - math.pi
+            if abs(rel - math.pi / 2) < math.pi / 4:  # travelling leftwards across us: it is on our right
+                return YIELD
+        return ""
+
+    # ---- main entry --------------------------------------------------------------------------
+    def plan(self, t: float, pose, lane_detection=None, perceived_cars=(), intersection_permission=None,
+             pose_stamp: float = None, measured_speed: float = None) -> PlanOutput:
+        """Plan at time ``t`` (s).
+
+        ``pose``: (x, y, yaw) world, or None if localization is missing; ``pose_stamp``: when it was
+        measured (None = now). ``lane_detection``: detected lines (see :func:`extract_lines`) or None.
+        ``perceived_cars``: [(x, y, ...)] base_link positions of other cars seen by the car's sensors.
+        ``intersection_permission``: True (admitted), False (hold at the stop line) or None (no
+        intersection manager: all-way stop).
+        """
+        p = self.params
+        if (pose is None or len(pose) < 3 or not all(math.isfinite(float(v)) for v in pose[:3])
+                or (pose_stamp is not None and not (0.0 <= t - pose_stamp <= p.localization_timeout))):
+            return PlanOutput(None, 0.0, LOCALIZATION, route=list(self.route))
+        x, y, yaw = (float(v) for v in pose[:3])
+        s, d = self._localize(x, y, yaw)
+        if not self.route:
+            return PlanOutput(None, 0.0, NO_ROUTE)
+        lane = self.map.lanes[self.route[0]]
+        path, stations, in_box = self._map_path(s)
+        iid_here = self.map.in_intersection(x, y)
+
+        # lateral correction from the detected lane lines (not inside the box: no paint there)
+        correction, used = 0.0, False
+        if lane_detection is not None and iid_here is None and p.detection_weight > 0:
+            lines = extract_lines(lane_detection, p.detection_min_confidence)
+            center_bl = centerline_from_lines(lines, self.map.lane_width)
+            if center_bl is not None and len(center_bl) >= 2:
+                center_w = to_world(center_bl, (x, y, yaw))
+                st_c, lat_c = project_on_polyline(center_w, path)
+                valid = ~np.interp(st_c, stations - stations[0], in_box.astype(float)).astype(bool)
+                if np.any(valid):
+                    correction = float(np.median(lat_c[valid])) * p.detection_weight
+                    used = True
+        if used and correction != 0.0:
+            fade = np.ones(len(path))
+            if np.any(in_box):
+                entry = stations[np.argmax(in_box)]
+                beyond = stations >= entry
+                fade[beyond] = np.clip(1.0 - (stations[beyond] - entry) / max(p.intersection_fade, 1e-6), 0.0, 1.0)
+            path = offset_polyline(path, correction * fade)
+
+        # speed
+        desired = p.desired_speed
+        if p.respect_speed_limit and not p.ignore_traffic_rules:
+            desired = min(desired, lane.speed_limit)
+        speed = self._turn_speed(path, stations, s, desired)
+        reason = ""
+        cars_bl = self._perceived_in_view(perceived_cars)
+        dist_stop = self.map.distance_to_stop_line(lane.id, s) if lane.kind == "road" else math.inf
+        if not p.ignore_traffic_rules and math.isfinite(dist_stop):
+            stop_lane = self._stop_lane_ahead(lane.id)
+            to_stop_point = dist_stop - p.stop_line_margin
+            hold = self._stop_line_hold(t, stop_lane, to_stop_point, (x, y, yaw), cars_bl, intersection_permission)
+            if hold:
+                v_stop = self._stop_speed(to_stop_point) if to_stop_point > p.stop_tolerance else 0.0
+                if v_stop < speed:
+                    speed, reason = v_stop, hold
+        else:
+            self._approach = None
+        if p.collision_avoidance:
+            v_follow = self._follow_speed(to_base_link(path, (x, y, yaw)), cars_bl, measured_speed or speed)
+            if v_follow < speed:
+                speed, reason = v_follow, CAR_AHEAD
+        if speed < p.min_speed:
+            speed = 0.0
+            reason = reason or STOP_LINE
+        elif reason and speed > 0:
+            reason = reason  # slowing for it, not yet stopped
+        next_turn = next((self.map.lanes[l].turn for l in self.route if self.map.lanes[l].turn), None)
+        return PlanOutput(path, float(speed), reason if speed == 0.0 else "", lane.id, float(s), float(d),
+                          list(self.route), next_turn, float(dist_stop), iid_here, used, correction)
+
+    def _stop_lane_ahead(self, lane_id: str) -> str:
+        lane, seen = self.map.lanes[lane_id], set()
+        while lane.id not in self._approach_of_lane and len(lane.successors) == 1 and lane.id not in seen:
+            seen.add(lane.id)
+            lane = self.map.lanes[lane.successors[0]]
+        return lane.id
+
+    def _stop_line_hold(self, t, approach_lane, to_stop_point, pose, cars_bl, permission) -> str:
+        """Why the car must (still) stop at the upcoming stop line, or '' if it may go."""
+        p = self.params
+        iid = self._approach_of_lane[approach_lane][0] if approach_lane in self._approach_of_lane else None
+        if iid is None:
+            return ""
+        if self._approach is None or self._approach["lane"] != approach_lane:
+            self._approach = {"lane": approach_lane, "arrived": None, "committed": False, "waited": 0.0,
+                              "dwell": p.stop_dwell + float(self.rng.uniform(0.0, p.stop_dwell_jitter))}
+        state = self._approach
+        if state["committed"]:
+            return ""
+        if to_stop_point < -p.stop_tolerance:
+            # already past the stop point (overshoot or spawned there): do not stop inside the box
+            state["committed"] = True
+            return ""
+        if permission is True:
+            state["committed"] = to_stop_point <= p.stop_tolerance
+            return ""
+        if permission is False:
+            return WAITING_PERMISSION
+        # all-way stop: come to a stop, wait the dwell, then go when the box is clear
+        if to_stop_point > p.stop_tolerance:
+            return STOP_LINE
+        if state["arrived"] is None:
+            state["arrived"] = t
+        state["waited"] = t - state["arrived"]
+        if state["waited"] < state["dwell"]:
+            return STOP_LINE
+        blocked = self._box_and_right_of_way(iid, approach_lane, pose, cars_bl)
+        if blocked:
+            return blocked
+        state["committed"] = True
+        return ""

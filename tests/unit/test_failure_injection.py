@@ -1,0 +1,163 @@
+"""Noisy driver statistics, reckless driver model, and the composed driver per failure mode."""
+import math
+
+import numpy as np
+import pytest
+
+from failure_injection.noisy_driver import NoisyDriver, NoisyDriverParams, load_noisy_driver_params
+from failure_injection.reckless_driver import RecklessDriver, RecklessDriverParams
+
+DT = 0.05
+
+
+def run_noise(params, seed=0, duration=120.0, steer=0.0, speed=0.3):
+    nd = NoisyDriver(params, np.random.default_rng(seed))
+    t = np.arange(0.0, duration, DT)
+    out = np.array([nd.apply(tk, steer, speed) for tk in t])
+    return t, out
+
+
+def test_steering_spectrum_peaks_at_one_over_period():
+    params = NoisyDriverParams(steering_amplitude=0.2, steering_period=3.0)
+    t, out = run_noise(params, duration=120.0, steer=0.05)
+    noise = out[:, 0] - 0.05
+    freqs = np.fft.rfftfreq(len(noise), DT)
+    power = np.abs(np.fft.rfft(noise - noise.mean())) ** 2
+    assert freqs[np.argmax(power)] == pytest.approx(1 / 3.0, abs=1 / 120.0)
+    assert np.max(np.abs(noise)) == pytest.approx(0.2, abs=1e-3)
+
+
+def test_speed_noise_held_for_hold_time_and_uniform_bounds():
+    params = NoisyDriverParams(speed_noise_low=-0.1, speed_noise_high=0.2, speed_hold=2.0)
+    t, out = run_noise(params, duration=400.0)
+    offset = out[:, 1] - 0.3
+    change = np.flatnonzero(np.abs(np.diff(offset)) > 1e-12) + 1
+    assert np.allclose(np.diff(t[change]), 2.0, atol=1e-6)  # one new value every T_v
+    held = offset[change]
+    assert held.min() >= -0.1 and held.max() <= 0.2
+    assert held.mean() == pytest.approx(0.05, abs=0.03)  # U[-0.1, 0.2] has mean 0.05, std 0.087
+    assert held.std() == pytest.approx(0.3 / math.sqrt(12), rel=0.25)
+
+
+def test_seeded_and_different_seeds_differ():
+    params = NoisyDriverParams()
+    _, a = run_noise(params, seed=5, duration=10)
+    _, b = run_noise(params, seed=5, duration=10)
+    _, c = run_noise(params, seed=6, duration=10)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_stop_stays_stop():
+    nd = NoisyDriver(NoisyDriverParams(speed_noise_low=0.1, speed_noise_high=0.2), np.random.default_rng(0))
+    assert nd.apply(0.0, 0.0, 0.0)[1] == 0.0
+    assert nd.apply(0.1, 0.0, 0.05)[1] >= 0.0
+
+
+def test_noisy_driver_yaml_and_errors(tmp_path):
+    p = load_noisy_driver_params()
+    assert 0.15 <= p.steering_amplitude <= 0.25 and 2 <= p.steering_period <= 4
+    bad = tmp_path / "noisy.yaml"
+    bad.write_text("speed_noise_low: 0.3\nspeed_noise_high: 0.1\n")
+    with pytest.raises(ValueError, match="speed_noise_low"):
+        load_noisy_driver_params(str(bad))
+
+
+def test_reckless_driver_delays_and_saturates():
+    params = RecklessDriverParams(reaction_delay=0.3, steering_update_period=0.1, steering_jitter=0.0,
+                                  steering_gain=3.0, burst_rate=0.0, lift_amplitude=0.0)
+    rd = RecklessDriver(params, np.random.default_rng(0))
+    path_left = np.column_stack((np.linspace(0, 2, 41), np.full(41, 0.3)))  # lane 0.3 m to the left
+    steers = [rd.step(k * DT, (0.0, 0.0, 0.0), path_left)[0] for k in range(20)]
+    first_nonzero = next(k for k, s in enumerate(steers) if s != 0.0)
+    assert first_nonzero * DT == pytest.approx(0.3, abs=DT + 1e-9)  # late by reaction_delay
+    assert max(steers) == pytest.approx(0.42)  # over-large gain, saturated at the steering limit
+
+
+def test_reckless_throttle_bursts_vary_speed():
+    rd = RecklessDriver(RecklessDriverParams(burst_rate=0.5, burst_amplitude=0.3), np.random.default_rng(1))
+    path = np.column_stack((np.linspace(0, 2, 41), np.zeros(41)))
+    speeds = np.array([rd.step(k * DT, (0.0, 0.0, 0.0), path)[1] for k in range(2000)])
+    assert speeds.min() >= 0.0 and speeds.max() <= 0.42 + 0.3 + 1e-9
+    assert speeds.std() > 0.05
+    assert np.mean(speeds > 0.42 + 1e-6) > 0.1  # time spent in bursts
+
+
+# ---- closed loop on the SIL world, measured from the poses (not internal state) --------------
+def drive(mode, seconds=40.0, seed=2):
+    from minicity_autonomy.driver import FleetDriver
+    from minicity_sim.world import World
+
+    world = World("minicity", n_cars=1, rng=np.random.default_rng(seed), dt=0.01)
+    fleet = FleetDriver(world, mode, seed=seed)
+    world.add_driver(fleet, period_s=0.05)
+    poses, events = [], []
+    for _ in range(int(seconds / 0.05)):
+        events += world.step(5)
+        poses.append(world.state[0].copy())
+    poses = np.array(poses)
+    d = []
+    for x, y, yaw, _, _ in poses:
+        lane, s, dd = world.map.nearest_lane(x, y, yaw)
+        if world.map.lanes[lane].kind == "road" and world.map.in_intersection(x, y) is None:
+            d.append(dd)
+    return poses, np.array(d), events, fleet.drivers[0]
+
+
+@pytest.fixture(scope="module")
+def nominal_run():
+    return drive("nominal")
+
+
+def test_nominal_stays_centred(nominal_run):
+    poses, d, events, drv = nominal_run
+    assert not [e for e in events if e.kind == "road_departure"]
+    assert np.percentile(np.abs(d), 99) < 0.04
+    assert 0.2 < poses[:, 3].mean() < 0.35
+
+
+def test_lane_shift_mean_offset_half_s_bar(nominal_run):
+    poses, d, events, drv = drive("lane_shift")
+    s_bar = drv.parameters["lane_offset"]
+    assert np.mean(d) == pytest.approx(s_bar / 2, abs=0.02)
+    assert abs(np.mean(nominal_run[1])) < 0.01
+    assert 0.2 < poses[:, 3].mean() < 0.35
+
+
+def test_speeding_faster_than_nominal(nominal_run):
+    poses, d, _, _ = drive("speeding")
+    assert poses[:, 3].mean() > 0.38 and poses[:, 3].mean() > nominal_run[0][:, 3].mean() + 0.08
+
+
+def test_periodic_yaw_rate_peak(nominal_run):
+    poses, d, _, drv = drive("periodic", seconds=60.0)
+    yaw_rate = np.diff(np.unwrap(poses[:, 2])) / 0.05
+    yaw_rate -= np.convolve(yaw_rate, np.ones(41) / 41, mode="same")  # remove the road's own curvature
+    freqs = np.fft.rfftfreq(len(yaw_rate), 0.05)
+    power = np.abs(np.fft.rfft(yaw_rate)) ** 2
+    band = freqs > 0.15
+    peak = freqs[band][np.argmax(power[band])]
+    assert peak == pytest.approx(1 / drv.parameters["steering_period"], abs=0.05)
+
+
+def test_manual_more_speed_variance_than_nominal(nominal_run):
+    poses, d, _, _ = drive("manual")
+    nominal = nominal_run[0][100:]  # after the 5 s start-up
+    reckless = poses[100:]
+    moving = nominal[:, 3] > 0.15  # nominal stops at the stop line; reckless never does
+    assert reckless[:, 3].std() > 2 * nominal[moving, 3].std()
+    yaw_rate = lambda p: np.diff(np.unwrap(p[:, 2])) / 0.05
+    assert yaw_rate(reckless).std() > 1.2 * yaw_rate(nominal).std()
+
+
+def test_runtime_mode_switch_changes_ground_truth():
+    from minicity_autonomy.driver import AutonomyDriver
+    from minicity_sim.map import load_map
+
+    drv = AutonomyDriver(load_map("minicity"), "nominal", np.random.default_rng(0))
+    assert drv.status()["mode"] == "nominal" and not drv.status()["unsafe"]
+    drv.set_profile("speeding")
+    st = drv.status()
+    assert st["mode"] == "speeding" and st["unsafe"] and st["profile"] == "speeding"
+    assert drv.planner.params.desired_speed > 0.45 and drv.planner.params.ignore_traffic_rules
+    assert not drv.planner.params.collision_avoidance
+    assert len(st["param_names"]) == len(st["param_values"])
