@@ -36,6 +36,7 @@
       <rosparam command="load" file="$(find minicity_autonomy)/config/limits.yaml" ns="limits"/>
       <param name="map" value="$(arg map)"/>
       <param name="seed" value="$(arg seed)"/>
+      <param name="synthetic_manual_driver" value="$(arg sim)"/>
       <remap from="localization" to="$(arg mocap_topic)"/>
     </node>
 

@@ -2,11 +2,12 @@
 <!-- The SIL MiniCity: simulated cars, motion capture, cameras and perception, publishing exactly
      what the hardware does. Include it, then one car.launch per car. -->
 <launch>
-  <arg name="cars" default="2" doc="number of cars, named car1..carN"/>
+  <arg name="cars" default="2" doc="number of cars (named car1..carN) or a yaml list of names, e.g. [car1,car7]"/>
   <arg name="map" default="minicity" doc="map name (minicity_sim/config/maps/NAME.yaml) or a yaml path"/>
   <arg name="use_sim_time" default="false" doc="true: the simulator drives /clock"/>
   <arg name="real_time_factor" default="1.0" doc="sim s per wall s on sim time (0: as fast as possible)"/>
   <arg name="seed" default="0"/>
+  <arg name="duration" default="0" doc="s of sim time after which the simulator (and this launch) ends; 0 = forever"/>
   <arg name="camera" default="true" doc="render the forward cameras"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
   <arg name="mocap_rate" default="100" doc="Hz per car"/>
@@ -19,9 +20,10 @@
     <rosparam command="load" file="$(find minicity_sim)/config/sim.yaml"/>
     <rosparam command="load" file="$(find minicity_sim)/config/vehicle.yaml" ns="vehicle"/>
     <rosparam command="load" file="$(find minicity_sim)/config/mocap.yaml" ns="mocap"/>
-    <param name="cars" value="$(arg cars)"/>
+    <rosparam param="cars" subst_value="true">$(arg cars)</rosparam>
     <param name="map" value="$(arg map)"/>
     <param name="seed" value="$(arg seed)"/>
+    <param name="duration" value="$(arg duration)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
     <param name="mocap/rate_hz" value="$(arg mocap_rate)"/>
   </node>
@@ -29,7 +31,7 @@
   <node if="$(arg camera)" pkg="minicity_sim" type="camera_sim" name="camera_sim" output="screen" required="true">
     <rosparam command="load" file="$(find minicity_sim)/config/camera_sim.yaml"/>
     <rosparam command="load" file="$(find minicity_sim)/config/camera/render.yaml" ns="render"/>
-    <param name="cars" value="$(arg cars)"/>
+    <rosparam param="cars" subst_value="true">$(arg cars)</rosparam>
     <param name="map" value="$(arg map)"/>
     <param name="rate" value="$(arg camera_rate)"/>
     <param name="intrinsics" value="$(arg intrinsics)"/>

@@ -12,8 +12,9 @@ SUBCOMMANDS = {
     # name: (module, one-line help)
     "plot-map": ("minicity_sim.cli_plot", "draw the HD map (and trajectories from bags) as a PNG"),
     "detect-lanes": ("minicity_autonomy.cli_detect_lanes", "detect lane lines in images or videos"),
+    "drive-eval": ("minicity_autonomy.cli_drive_eval", "closed-loop SIL driving: laps, turns, lane keeping, collisions"),
     "plot-modes": ("failure_injection.cli_plot_modes", "simulate and plot one trajectory per failure mode"),
-    "generate": ("minicity_sim.cli_generate", "batch SIL data generation into ROS 1 bags"),
+    "generate": ("intersection_manager.cli_generate", "batch SIL data generation into ROS 1 bags"),
     "dataset": ("intersection_manager.cli_dataset", "bags -> resampled pose windows with labels and splits"),
     "train": ("intersection_manager.cli_train", "train a FailureNet model or an MLP baseline"),
     "evaluate": ("intersection_manager.cli_evaluate", "the paper's accuracy table on a dataset's test split"),

@@ -161,3 +161,50 @@ class TopicProbe:
 
     def close(self):
         self.sub.unregister()
+
+
+def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="minicity", camera=True,
+                    intersection=None, timeout_s=None, progress=None) -> list:
+    """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
+
+    ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
+    ``intersection``: None, or a dict of intersection.launch args (model, checkpoint, threshold, ...).
+    The simulator ends the session after ``duration_s`` sim seconds; returns the recorded bag paths.
+    ``progress``: optional callable(session) called about once per wall second while it runs.
+    """
+    bag_prefix = Path(bag_prefix)
+    bag_prefix.parent.mkdir(parents=True, exist_ok=True)
+    session = RosSession()
+    try:
+        # every node must start on sim time, so the flag is set before any of them
+        session.run(["rosparam", "set", "/use_sim_time", "true"])
+        recorder = session.launch("launch/record.launch", prefix=str(bag_prefix), split_duration="1h")
+        session.wait_for_topic("/rosout", timeout=30)
+        time.sleep(1.0)
+        for k, (name, mode) in enumerate(cars):
+            session.launch("launch/car.launch", car=name, failure=mode, seed=seed * 100 + k, map=map_name)
+        if intersection is not None:
+            session.launch("launch/intersection.launch", map=map_name, **intersection)
+        for name, _ in cars:
+            session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
+        sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",
+                             map=map_name, use_sim_time="true", real_time_factor=rtf, seed=seed,
+                             duration=duration_s, camera=str(bool(camera)).lower())
+        deadline = time.monotonic() + (timeout_s or 60 + 3 * duration_s / max(rtf, 0.1))
+        while sil.poll() is None:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"SIL session did not finish within {timeout_s} s; logs in {session.tmp}")
+            if progress is not None:
+                progress(session)
+            time.sleep(1.0)
+        if sil.returncode not in (0,):
+            raise RuntimeError(f"sil.launch exited with {sil.returncode}:\n{Path(sil.log_path).read_text()[-3000:]}")
+        time.sleep(1.0)
+        session.stop(recorder)
+        bags = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag"))
+        active = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag.active"))
+        if active or not bags:
+            raise RuntimeError(f"rosbag record left {active or 'no bag'}; logs in {session.tmp}")
+        return bags
+    finally:
+        session.close()

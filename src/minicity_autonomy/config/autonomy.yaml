@@ -5,3 +5,4 @@ map: minicity              # HD map name or yaml path (default minicity)
 localization:
   body_offset_x: 0.165     # m, mocap rigid-body origin ahead of base_link (rear axle) (default 0.165)
   speed_window: 0.1        # s, speed is estimated from the pose this long ago (default 0.1)
+synthetic_manual_driver: true   # manual mode: the SIL's synthetic reckless driver drives (car.launch sets it to $(arg sim))

@@ -6,3 +6,4 @@ perception:              # the lidar stand-in: other cars a car's own sensors se
   range_m: 3.0           # m, sensing range (default 3.0)
   fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)
   rate: 10.0             # Hz, publication rate of perceived_cars (default 10)
+duration: 0.0             # s of sim time after which the simulator exits (default 0 = run forever)

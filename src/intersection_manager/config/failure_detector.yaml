@@ -1,0 +1,32 @@
+# Online failure detector of the intersection computer (intersection_manager.online.OnlineDetectorParams).
+# Units: s, Hz, m (REP-103).
+
+# Detector: a shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, or a fitted baseline
+# such as speed-threshold) or a path to a .safetensors checkpoint / baseline .json. Default lstm.
+model: lstm
+# Detection threshold Z_bar on the model's probability; a vehicle with probability >= Z_bar is
+# flagged unsafe [-]. Default 0.5.
+threshold: 0.5
+# Window length L: poses per window; must match the model [poses]. Default 20.
+L: 20
+# Pose sampling rate of the windows; must match the model [Hz]. Default 2.0.
+rate_hz: 2.0
+# A step between raw mocap poses longer than this is a dropout: that vehicle's buffer is reset
+# (no gap is ever fed to the network) [s]. Default 0.5.
+max_gap_s: 0.5
+# Rate of detector ticks (one batched inference over all vehicles per tick) [Hz]. Default 2.0.
+tick_rate_hz: 2.0
+# A vehicle with no accepted pose for this long gets no estimate (its window is not current) [s]. Default 1.0.
+stale_s: 1.0
+# A vehicle with no accepted pose for this long is forgotten (buffer and counters dropped) [s]. Default 30.0.
+forget_s: 30.0
+# Hysteresis: a flagged vehicle is cleared only after its probability has been below Z_bar for
+# this many consecutive ticks [ticks]. Default 4 (2 s at 2 Hz).
+clear_after_ticks: 4
+# A flagged vehicle without an estimate (mocap lost, buffer refilling after a dropout) stays
+# flagged for this many ticks [ticks]. Default 20 (10 s at 2 Hz, the time to refill L = 20 poses).
+absent_hold_ticks: 20
+# Intersection whose entrance zones define who gets warnings (map intersection id; null = any). Default I0.
+intersection_id: I0
+# Map name given to minicity_sim.map.load_map. Default minicity.
+map_name: minicity

@@ -1,0 +1,301 @@
+"""Online failure detection on mocap poses: per-vehicle windows, one batched inference per tick,
+warnings to the cars in the intersection's entrance zones (FailureNet paper, "Detecting Failures
+and Warning Cross Traffic").
+
+Each vehicle gets a :class:`~intersection_manager.windows.PoseWindowBuffer` on its first pose, so
+its windows are built exactly like the training windows. :meth:`OnlineDetector.tick` stacks the
+windows of every vehicle that has L poses into one [B, L, 3] batch and calls the detector's
+``predict_proba`` once. A vehicle whose probability reaches the threshold Z_bar is flagged; every
+other vehicle inside an entrance zone of the intersection then gets an active warning; vehicles
+outside the entrance zones get nothing. A flag clears after ``clear_after_ticks`` ticks below
+Z_bar, and each previously warned vehicle then gets one "cleared" message.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from intersection_manager.windows import PoseWindowBuffer
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "failure_detector.yaml"
+
+
+@dataclass
+class OnlineDetectorParams:
+    """Parameters of the online detector (documented in config/failure_detector.yaml)."""
+
+    model: str = "lstm"
+    threshold: float = 0.5
+    L: int = 20
+    rate_hz: float = 2.0
+    max_gap_s: float = 0.5
+    tick_rate_hz: float = 2.0
+    stale_s: float = 1.0
+    forget_s: float = 30.0
+    clear_after_ticks: int = 4
+    absent_hold_ticks: int = 20
+    intersection_id: str | None = "I0"
+    map_name: str = "minicity"
+
+    def validate(self, source: str = "failure detector parameters") -> None:
+        def bad(name, why):
+            raise ValueError(f"{source}: {name}={getattr(self, name)!r} {why}")
+        for name in ("threshold", "rate_hz", "max_gap_s", "tick_rate_hz", "stale_s", "forget_s"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+                bad(name, "must be a finite number")
+        for name in ("rate_hz", "max_gap_s", "tick_rate_hz", "stale_s", "forget_s"):
+            if getattr(self, name) <= 0:
+                bad(name, "must be > 0")
+        if not 0.0 <= self.threshold <= 1.0:
+            bad("threshold", "must be a probability in [0, 1]")
+        if self.forget_s < self.stale_s:
+            bad("forget_s", f"must be >= stale_s ({self.stale_s} s)")
+        for name, lo in (("L", 1), ("clear_after_ticks", 1), ("absent_hold_ticks", 0)):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, int) or val < lo:
+                bad(name, f"must be an integer >= {lo}")
+        for name in ("model", "map_name"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                bad(name, "must be a non-empty string")
+        if self.intersection_id is not None and (not isinstance(self.intersection_id, str)
+                                                 or not self.intersection_id):
+            bad("intersection_id", "must be a map intersection id (or null for any intersection)")
+
+    @classmethod
+    def from_yaml(cls, path=DEFAULT_CONFIG, **overrides) -> "OnlineDetectorParams":
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"cannot read failure detector config {path}: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ValueError(f"failure detector config {path}: expected a mapping at the top level")
+        unknown = set(data) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"failure detector config {path}: unknown parameter(s) {sorted(unknown)}")
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        params = cls(**data)
+        params.validate(f"failure detector config {path}")
+        return params
+
+
+@dataclass
+class Estimate:
+    """Failure estimate of one vehicle from its latest window."""
+
+    vehicle_id: str
+    probability: float
+    unsafe: bool                # probability >= threshold (this tick, before hysteresis)
+    window_end_t: float         # grid time of the newest pose of the window (s)
+    window: np.ndarray = field(repr=False, default=None)   # [L, 3] (x m, y m, theta rad), oldest first
+
+
+@dataclass
+class WarningMessage:
+    """Message to one car: active (stop before the intersection) or cleared."""
+
+    active: bool
+    flagged: tuple = ()          # vehicle ids judged unsafe (never the recipient itself)
+    probabilities: tuple = ()    # their latest probabilities, same order
+
+
+@dataclass
+class _Track:
+    buffer: PoseWindowBuffer
+    last_t: float | None = None           # time of the last accepted raw pose (s)
+    pose: tuple | None = None             # last accepted raw (x, y, theta)
+    first_tick_t: float | None = None
+
+
+@dataclass
+class _Flag:
+    probability: float
+    below: int = 0
+    absent: int = 0
+
+
+class OnlineDetector:
+    """Per-vehicle pose buffers, batched inference and cross-traffic warnings.
+
+    Args:
+        detector: anything with ``predict_proba([B, L, 3]) -> [B]`` (and optionally ``L``,
+            ``rate_hz``, ``threshold``, ``name``), e.g. ``checkpoint.load_detector("lstm")``.
+        L, rate_hz: window length and rate; default the detector's, and must match it.
+        max_gap_s: a longer step between raw poses resets that vehicle's buffer (s).
+        threshold: Z_bar; default the detector's ``threshold`` (else 0.5).
+        stale_s: no estimate for a vehicle silent this long (s); forget_s: forget it (s).
+        city_map, intersection_id: for :meth:`warnings` (entrance zones; None = any intersection).
+        clear_after_ticks, absent_hold_ticks: warning hysteresis (see failure_detector.yaml).
+    """
+
+    def __init__(self, detector, L: int | None = None, rate_hz: float | None = None,
+                 max_gap_s: float = 0.5, threshold: float | None = None, *, stale_s: float = 1.0,
+                 forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
+                 clear_after_ticks: int = 4, absent_hold_ticks: int = 20):
+        det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
+        L = det_L if L is None else L
+        rate_hz = det_rate if rate_hz is None else rate_hz
+        if L is None or rate_hz is None:
+            raise ValueError("OnlineDetector: L and rate_hz must be given when the detector does not declare them")
+        if det_L is not None and int(det_L) != int(L):
+            raise ValueError(f"OnlineDetector: detector {getattr(detector, 'name', detector)!r} expects "
+                             f"L={det_L}, configured L={L}")
+        if det_rate is not None and abs(float(det_rate) - float(rate_hz)) > 1e-9:
+            raise ValueError(f"OnlineDetector: detector {getattr(detector, 'name', detector)!r} expects "
+                             f"{det_rate} Hz, configured rate_hz={rate_hz}")
+        if threshold is None:
+            threshold = float(getattr(detector, "threshold", 0.5))
+        self.params = OnlineDetectorParams(
+            model=str(getattr(detector, "name", "detector")), threshold=float(threshold), L=int(L),
+            rate_hz=float(rate_hz), max_gap_s=float(max_gap_s), stale_s=float(stale_s),
+            forget_s=float(forget_s), clear_after_ticks=int(clear_after_ticks),
+            absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id)
+        self.params.validate()
+        PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
+        self.detector = detector
+        self.L, self.rate_hz, self.max_gap_s = self.params.L, self.params.rate_hz, self.params.max_gap_s
+        self.threshold = self.params.threshold
+        self.city_map = city_map
+        self.intersection_id = intersection_id
+        self._tracks: dict[str, _Track] = {}
+        self._flags: dict[str, _Flag] = {}
+        self._warned: set = set()
+        self.n_inference_calls = 0
+
+    @classmethod
+    def from_params(cls, detector, params: OnlineDetectorParams, city_map=None) -> "OnlineDetector":
+        return cls(detector, params.L, params.rate_hz, params.max_gap_s, params.threshold,
+                   stale_s=params.stale_s, forget_s=params.forget_s, city_map=city_map,
+                   intersection_id=params.intersection_id, clear_after_ticks=params.clear_after_ticks,
+                   absent_hold_ticks=params.absent_hold_ticks)
+
+    # ---- input -------------------------------------------------------------------------------
+    def push(self, vehicle_id: str, t, x, y, theta) -> bool:
+        """Add one raw pose of a vehicle; False if it was dropped (NaN, out of order, garbage)."""
+        track = self._tracks.get(vehicle_id)
+        if track is None:
+            track = self._tracks[vehicle_id] = _Track(PoseWindowBuffer(self.L, self.rate_hz, self.max_gap_s))
+        try:
+            ok = track.buffer.push(t, x, y, theta)
+        except (TypeError, ValueError):
+            track.buffer.dropped["invalid"] += 1
+            return False
+        if ok:
+            track.last_t = float(t)
+            track.pose = (float(x), float(y), float(theta))
+        return ok
+
+    # ---- inference ---------------------------------------------------------------------------
+    def tick(self, t: float) -> list[Estimate]:
+        """One batched inference over every vehicle with L current poses; [] during warm-up."""
+        t = float(t)
+        ids, windows, ends = [], [], []
+        for vid in list(self._tracks):
+            track = self._tracks[vid]
+            if track.first_tick_t is None:
+                track.first_tick_t = t
+            last = track.last_t if track.last_t is not None else track.first_tick_t
+            silent = t - last
+            if silent > self.params.forget_s:
+                del self._tracks[vid]
+                continue
+            if silent > self.params.stale_s:
+                continue
+            window = track.buffer.window()
+            if window is not None:
+                ids.append(vid)
+                windows.append(window)
+                ends.append(track.buffer.last_sample_time)
+        if not ids:
+            return []
+        X = np.stack(windows)
+        proba = np.asarray(self.detector.predict_proba(X), dtype=np.float64).reshape(-1)
+        self.n_inference_calls += 1
+        if proba.shape != (len(ids),):
+            raise RuntimeError(f"detector {getattr(self.detector, 'name', self.detector)!r} returned "
+                               f"{proba.shape[0]} probabilities for a batch of {len(ids)} windows")
+        return [Estimate(vid, float(p), bool(p >= self.threshold), float(end), w)
+                for vid, p, end, w in zip(ids, proba, ends, windows)]
+
+    # ---- warnings ----------------------------------------------------------------------------
+    def _update_flags(self, estimates) -> None:
+        seen = set()
+        for e in estimates:
+            seen.add(e.vehicle_id)
+            flag = self._flags.get(e.vehicle_id)
+            if e.probability >= self.threshold:
+                self._flags[e.vehicle_id] = _Flag(e.probability)
+            elif flag is not None:
+                flag.probability, flag.absent = e.probability, 0
+                flag.below += 1
+                if flag.below >= self.params.clear_after_ticks:
+                    del self._flags[e.vehicle_id]
+        for vid in [v for v in self._flags if v not in seen]:
+            self._flags[vid].absent += 1
+            if self._flags[vid].absent > self.params.absent_hold_ticks:
+                del self._flags[vid]
+
+    @property
+    def flagged(self) -> dict:
+        """vehicle_id -> latest probability of the currently flagged (hysteretic) vehicles."""
+        return {vid: f.probability for vid, f in sorted(self._flags.items())}
+
+    def in_entrance_zone(self, x: float, y: float) -> bool:
+        if self.city_map is None:
+            raise ValueError("OnlineDetector.warnings needs city_map (the entrance zones)")
+        zone = self.city_map.entrance_zone_of(x, y)
+        return zone is not None and (self.intersection_id is None or zone[0] == self.intersection_id)
+
+    def warnings(self, estimates, positions: dict | None = None) -> dict:
+        """recipient vehicle id -> :class:`WarningMessage`; call once per tick with its estimates.
+
+        ``positions``: vehicle id -> (x, y[, theta]) world m (default: each tracked vehicle's
+        latest mocap pose). While any vehicle is flagged, every other vehicle inside an entrance
+        zone gets an active warning; a vehicle warned last call and not now gets one cleared
+        message. Others get nothing.
+        """
+        self._update_flags(estimates)
+        if positions is None:
+            positions = self.latest_poses()
+        flagged = self.flagged
+        out = {}
+        for vid, pos in positions.items():
+            others = [(f, p) for f, p in flagged.items() if f != vid]
+            if not others:
+                continue
+            x, y = float(pos[0]), float(pos[1])
+            if math.isfinite(x) and math.isfinite(y) and self.in_entrance_zone(x, y):
+                out[vid] = WarningMessage(True, tuple(f for f, _ in others), tuple(p for _, p in others))
+        for vid in self._warned - set(out):
+            out[vid] = WarningMessage(False)
+        self._warned = {vid for vid, w in out.items() if w.active}
+        return out
+
+    # ---- introspection -----------------------------------------------------------------------
+    def latest_poses(self) -> dict:
+        """vehicle id -> last accepted raw (x, y, theta) of every tracked vehicle."""
+        return {vid: tr.pose for vid, tr in self._tracks.items() if tr.pose is not None}
+
+    @property
+    def vehicles(self) -> list:
+        return list(self._tracks)
+
+    def buffer(self, vehicle_id: str) -> PoseWindowBuffer:
+        return self._tracks[vehicle_id].buffer
+
+    def stats(self) -> dict:
+        """vehicle id -> {"dropped": {reason: n}, "gaps": resets, "n_samples": grid samples}."""
+        return {vid: {"dropped": dict(tr.buffer.dropped), "gaps": tr.buffer.gaps,
+                      "n_samples": tr.buffer.n_samples} for vid, tr in self._tracks.items()}
+
+    def dropped_total(self) -> Counter:
+        total = Counter()
+        for tr in self._tracks.values():
+            total.update(tr.buffer.dropped)
+        return total
