@@ -5,5 +5,8 @@ find_package(catkin REQUIRED)
 catkin_python_setup()
 catkin_package()
 
-# catkin_install_python(PROGRAMS nodes/<node> ...) is added with the first node.
+catkin_install_python(PROGRAMS
+  nodes/failure_detector
+  nodes/reservation_manager
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
