@@ -1,7 +1,7 @@
 # Lane-observation model of the lane detector (intersection_manager.lane_observation): batch SIL
 # (minicity generate) perturbs the HD-map lane lines the camera would see with these errors
 # instead of rendering and detecting every frame.
-# MEASURED, not hand-set. Regenerate with:
+# MEASURED, not hand-set. Regenerate with (repo root, after `source env.sh`; about a minute):
 #   python -m intersection_manager.lane_observation --measure --sequences 200 --frames 30 --seed 0 --out src/intersection_manager/config/lane_observation.yaml
 # on rendered frames (minicity_sim.camera.CameraRenderer of the map markings, config/camera/render.yaml)
 # through minicity_autonomy.lane_detection.LaneDetector (profile minicity).
@@ -49,7 +49,7 @@ measured:
     max_offset_m: 0.08
     max_yaw_rad: 0.15
   frames: 6000
-  wall_s: 42.2
+  wall_s: 70.9
   center_frames_with_map_line: 5987
   center_offset_outlier_rate: 0.0
   center_heading_outlier_rate: 0.0

@@ -1,0 +1,97 @@
+"""Intersection nodes with a real master, fed hand-made mocap streams: warm-up, warnings only to cars
+in entrance zones, NaN dropping; reservations through the real service."""
+import math
+import time
+
+import numpy as np
+import pytest
+import rospy
+from geometry_msgs.msg import PoseStamped
+
+from intersection_manager.baselines import ThresholdBaseline
+from minicity_msgs.msg import FailureEstimate, IntersectionWarning, SignalState
+from minicity_msgs.srv import RequestReservation
+from minicity_ros import TopicProbe
+from minicity_sim.map import load_map
+from minicity_sim.rosutil import pose_stamped
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def speed_detector(tmp_path_factory):
+    """A speed-threshold baseline at 0.4 m/s: a car at 0.5 m/s is unsafe, a parked one is not."""
+    det = ThresholdBaseline("speed-threshold")
+    det.params = {"reduce": "mean", "threshold": 0.4, "val_accuracy": 1.0}
+    path = tmp_path_factory.mktemp("det") / "speed-threshold.json"
+    det.save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def intersection(ros, rospy_node, speed_detector):
+    proc = ros.launch("launch/intersection.launch", checkpoint=str(speed_detector), vehicles="[fast,waiting,far]")
+    ros.wait_for_topic("/intersection/signal_state", timeout=60)
+    rospy.wait_for_service("/intersection/request_reservation", timeout=30)
+    yield ros
+    ros.stop(proc)
+
+
+def test_reservations_through_the_service(intersection):
+    """Runs before any car is flagged (a flagged car blocks its approach's paths)."""
+    city = load_map("minicity")
+    a0, a1 = city.intersections["I0"].approaches[:2]
+    request = rospy.ServiceProxy("/intersection/request_reservation", RequestReservation)
+    now = rospy.Time.now()
+    unknown = request(vehicle_id="stranger", entry_lane=a0.lane_id, turn="straight", arrival_time=now, speed=0.3)
+    assert not unknown.granted and "unknown" in unknown.reason
+    first = request(vehicle_id="waiting", entry_lane=a0.lane_id, turn="straight", arrival_time=now, speed=0.3)
+    assert first.granted and first.valid_until > first.valid_from
+    # a crossing path at the same time conflicts; the same request much later does not
+    crossing = request(vehicle_id="far", entry_lane=a1.lane_id, turn="straight", arrival_time=now, speed=0.3)
+    assert not crossing.granted and "conflict" in crossing.reason
+    later = request(vehicle_id="far", entry_lane=a1.lane_id, turn="straight",
+                    arrival_time=now + rospy.Duration(25.0), speed=0.3)
+    assert later.granted
+    state = TopicProbe("/intersection/signal_state", SignalState).wait(1, timeout=5)
+    assert "waiting" in state.holders and len(state.approaches) == len(state.states) == 4
+
+
+def test_warnings_reach_only_cars_in_entrance_zones(intersection):
+    city = load_map("minicity")
+    approach = city.intersections["I0"].approaches[0]
+    lane = city.lanes[approach.lane_id]
+    waiting = city.pose_at(lane.id, lane.length - 0.5)           # inside the entrance zone
+    far_lane = city.lanes[city.intersections["I0"].approaches[1].lane_id]
+    far = city.pose_at(far_lane.id, 0.5)                          # far from the stop line
+    assert city.entrance_zone_of(*waiting[:2]) is not None and city.entrance_zone_of(*far[:2]) is None
+    pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=100)
+            for v in ("fast", "waiting", "far")}
+    estimates = TopicProbe("/intersection/failure_estimates", FailureEstimate, keep=10000)
+    warned = TopicProbe("/waiting/intersection_warning", IntersectionWarning)
+    not_warned = TopicProbe("/far/intersection_warning", IntersectionWarning)
+    time.sleep(3.0)   # discovery of the new mocap topics (every 2 s)
+    t0 = rospy.get_time()
+    first_estimate = None
+    for k in range(1400):   # 14 s at 100 Hz
+        t = t0 + 0.01 * k
+        stamp = rospy.Time.from_sec(t)
+        pubs["fast"].publish(pose_stamped(stamp, -3.0 + 0.5 * 0.01 * k, -4.2, 0.0))
+        pubs["waiting"].publish(pose_stamped(stamp, *waiting))
+        y = far[1] if k != 700 else float("nan")                  # one NaN pose: dropped, not fatal
+        pubs["far"].publish(pose_stamped(stamp, far[0], y, far[2]))
+        if first_estimate is None and estimates.total:
+            first_estimate = 0.01 * k
+        time.sleep(0.01)
+    time.sleep(1.0)
+    # no estimate before L = 20 poses at 2 Hz (9.5 s of poses)
+    assert first_estimate is not None and first_estimate >= 9.4
+    by_vehicle = {}
+    for e in estimates.msgs:
+        by_vehicle.setdefault(e.vehicle_id, []).append(e)
+    assert by_vehicle["fast"][-1].unsafe and by_vehicle["fast"][-1].probability == 1.0
+    assert not by_vehicle["waiting"][-1].unsafe and not by_vehicle["far"][-1].unsafe
+    assert warned.total >= 1 and warned.msgs[-1].active and warned.msgs[-1].flagged_vehicles == ["fast"]
+    assert not_warned.total == 0
+    for p in pubs.values():
+        p.unregister()
