@@ -8,7 +8,7 @@
   <arg name="split_duration" default="5m" doc="start a new bag after this long (rosbag record --duration syntax)"/>
   <arg name="compression" default="--lz4" doc="--lz4, --bz2 or empty"/>
   <arg name="ground_truth" default="true" doc="also record the SIL's exact poses (/car*/ground_truth/pose)"/>
-  <arg name="topics" default="/vrpn_client_node/[^/]+/pose|/[^/]+/failure_status|/[^/]+/ackermann_cmd|/[^/]+/autonomy/cmd_raw|/[^/]+/intersection_warning|/intersection/(failure_estimates|signal_state|release)|/sim/collisions|/[^/]+/mux/selected"/>
+  <arg name="topics" default="/vrpn_client_node/[^/]+/pose|/[^/]+/failure_status|/[^/]+/ackermann_cmd|/[^/]+/autonomy/cmd_raw|/[^/]+/intersection_warning|/intersection/(failure_estimates|signal_state|release)|/intersection/[^/]+/failure_estimates|/sim/collisions|/[^/]+/mux/selected"/>
   <arg name="gt_topics" value="|/[^/]+/ground_truth/pose" if="$(arg ground_truth)"/>
   <arg name="gt_topics" value="" unless="$(arg ground_truth)"/>
   <node pkg="rosbag" type="record" name="recorder" output="screen"

@@ -1,32 +1,98 @@
-"""`make demo`: bring up the SIL MiniCity on a private ROS master and report what ran.
+"""`make demo`: the MiniCity FailureNet stack end to end in SIL.
 
-Until the full city exists this starts a real ROS master, launches every system launch file that
-exists under launch/ (SIL by default), lists the nodes and topics it saw, and shuts down cleanly.
+A nominal car1 and a failing car2 drive the SIL city through the real nodes (camera, lane
+detection, planner, controller, noisy driver, mux); the intersection computer runs the shipped
+FailureNet on their mocap poses, manages reservations and warns cars approaching the intersection.
+A one-line live status shows who is flagged and which warnings went out; at the end a short
+report (accuracy at 1 Hz outside the intersection, warnings, collisions) and plots are written to
+a folder whose path is printed.
 """
+import argparse
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-from minicity_ros import ROOT, RosSession
+from minicity_ros import run_sil_session
+
+
+class LiveStatus:
+    """Subscribes (in this process) to the session's estimates, warnings and clock."""
+
+    def __init__(self):
+        self.started = False
+
+    def __call__(self, session):
+        if not self.started:
+            os.environ["ROS_MASTER_URI"] = session.uri
+            os.environ["ROS_HOME"] = str(session.tmp)
+            import rospy
+            from minicity_msgs.msg import FailureEstimate, IntersectionWarning
+            from rosgraph_msgs.msg import Clock
+            rospy.init_node("demo_status", anonymous=True, disable_signals=True)
+            self.rospy, self.t, self.p, self.warnings = rospy, 0.0, {}, 0
+            rospy.Subscriber("/clock", Clock, lambda m: setattr(self, "t", m.clock.to_sec()), queue_size=1)
+            rospy.Subscriber("/intersection/failure_estimates", FailureEstimate,
+                             lambda m: self.p.__setitem__(m.vehicle_id, (m.probability, m.unsafe)), queue_size=20)
+            for car in ("car1", "car2"):
+                rospy.Subscriber(f"/{car}/intersection_warning", IntersectionWarning, self._on_warning, queue_size=5)
+            self.started = True
+        cars = "  ".join(f"{v}: P={p:.2f}{' FLAGGED' if u else ''}" for v, (p, u) in sorted(self.p.items()))
+        sys.stdout.write(f"\r[demo] t={self.t:5.1f} s  {cars or 'warming up (10 s of poses)'}  "
+                         f"warnings sent: {self.warnings}    ")
+        sys.stdout.flush()
+
+    def _on_warning(self, msg):
+        self.warnings += int(msg.active)
 
 
 def main() -> int:
-    session = RosSession()
-    print(f"[demo] ROS master at {session.uri} (logs in {session.tmp})")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--failure", default=os.environ.get("DEMO_FAILURE", "periodic"), help="car2's failure mode")
+    parser.add_argument("--seconds", type=float, default=float(os.environ.get("DEMO_SECONDS", 60)))
+    parser.add_argument("--model", default=os.environ.get("DEMO_MODEL", "lstm"))
+    parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
+    args = parser.parse_args()
+    from intersection_manager.checkpoint import load_detector
+    from intersection_manager.deploy_eval import deployment_accuracy, plot_timeline, score_session
+    from minicity_sim.map import load_map
+    from minicity_sim.plotting import plot_map
+    from intersection_manager.bagio import read_bag
+
     try:
-        sil = ROOT / "launch" / "sil.launch"
-        if sil.exists():
-            session.launch(sil, cars=2)
-            session.wait_for_topic("/vrpn_client_node/car1/pose", timeout=60)
-            time.sleep(5)
-        out = session.run(["rosnode", "list"]).stdout.split()
-        topics = session.run(["rostopic", "list"]).stdout.split()
-        print(f"[demo] nodes running: {', '.join(out)}")
-        print(f"[demo] topics: {len(topics)}: {', '.join(topics[:20])}")
-        session.check_alive()
-    finally:
-        session.close()
-    print("[demo] done")
+        detector = load_detector(args.model)
+    except (OSError, ValueError) as exc:
+        print(f"[demo] cannot load model {args.model!r}: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or tempfile.mkdtemp(prefix="minicity-demo-"))
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"[demo] SIL MiniCity: car1 nominal, car2 {args.failure}; intersection running {detector.name}; "
+          f"{args.seconds:g} s of driving")
+    t0 = time.time()
+    bags = run_sil_session([("car1", "nominal"), ("car2", args.failure)], args.seconds, out / "demo", rtf=1.0,
+                           intersection={"model": args.model, "vehicles": "[car1,car2]"}, progress=LiveStatus())
+    print()
+    city = load_map("minicity")
+    session = score_session(bags[0], city, {"main": "/intersection/failure_estimates"})
+    acc = deployment_accuracy([session], "main")
+    warned = sorted({w[1] for w in session.warnings if w[2]})
+    timeline = plot_timeline(session, "main", out / "timeline.png", f"{detector.name}: car1 nominal, car2 {args.failure}")
+    truth = read_bag(bags[0], pose_topics=["/car1/ground_truth/pose", "/car2/ground_truth/pose"]).streams
+    trajectories = {f"{t.split('/')[1]} ({session.modes.get(t.split('/')[1], '?')})": [s.poses[:, :2]]
+                    for t, s in truth.items()}
+    plot_map(city, trajectories, out / "trajectories.png", title="demo trajectories")
+    fmt = lambda v: "n/a" if v is None else f"{v:.0f}%"
+    print("[demo] report")
+    print(f"  detector accuracy at 1 Hz outside the intersection: all {fmt(acc['all'])}, "
+          f"car2 ({args.failure}) {fmt(acc[args.failure])}, car1 (nominal) {fmt(acc['nominal'])} "
+          f"({acc['n_scored']} estimates scored)")
+    print(f"  warnings: {sum(1 for w in session.warnings if w[2])} active messages, received by {warned or 'nobody'}")
+    print(f"  intersection passages: " + ", ".join(f"{v} {len(p)}" for v, p in sorted(session.passages.items())))
+    print(f"  car-car collisions: {len(session.collisions)}")
+    print(f"  bag: {bags[0]}")
+    print(f"[demo] plots and report in {out} ({timeline.name}, trajectories.png); {time.time() - t0:.0f} s")
+    (out / "report.txt").write_text(f"accuracy {acc}\nwarnings to {warned}\ncollisions {session.collisions}\n")
     return 0
 
 

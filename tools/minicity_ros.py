@@ -164,12 +164,14 @@ class TopicProbe:
 
 
 def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="minicity", camera=True,
-                    intersection=None, timeout_s=None, progress=None) -> list:
+                    intersection=None, extra_detectors=(), timeout_s=None, progress=None) -> list:
     """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
     ``intersection``: None, or a dict of intersection.launch args (model, checkpoint, threshold, ...).
     The simulator ends the session after ``duration_s`` sim seconds; returns the recorded bag paths.
+    ``extra_detectors``: [(label, model)] further failure_detector nodes evaluated side by side
+    (no warnings; estimates on /intersection/<label>/failure_estimates).
     ``progress``: optional callable(session) called about once per wall second while it runs.
     """
     bag_prefix = Path(bag_prefix)
@@ -185,6 +187,10 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
             session.launch("launch/car.launch", car=name, failure=mode, seed=seed * 100 + k, map=map_name)
         if intersection is not None:
             session.launch("launch/intersection.launch", map=map_name, **intersection)
+        for label, model in extra_detectors:
+            session.rosrun("intersection_manager", "failure_detector", f"__name:=failure_detector_{label}",
+                           f"_model:={model}", f"_map_name:={map_name}", "_send_warnings:=false",
+                           f"_estimates_topic:=/intersection/{label}/failure_estimates")
         for name, _ in cars:
             session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
         sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",

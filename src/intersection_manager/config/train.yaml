@@ -13,7 +13,9 @@ common:
   early_stopping: val_loss  # val_loss (lower is better) or val_accuracy (higher, ties -> lower loss)
   num_threads: 2        # torch CPU threads (the machine has 2 cores); int
   deterministic: true   # torch.use_deterministic_algorithms: bitwise-reproducible on CPU; bool
-  anchor: last          # preprocessing frame: pose windows expressed in the frame of the `last` or `first` pose
+  class_balance: true   # weight the BCE so safe and unsafe windows count the same in total (4 failure modes vs 1 nominal); bool
+  anchor: lane          # preprocessing frame: lane (Frenet: travelled, lateral offset, heading error on the HD map),
+                        # world (x, y as observed, as in the paper), or the `last`/`first` pose's frame
   progress: true        # tqdm progress bar with loss / accuracy; bool
 
 models:

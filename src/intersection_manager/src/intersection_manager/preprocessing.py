@@ -8,11 +8,17 @@ the same first step, :func:`to_local_frame`:
 2. positions are translated and rotated into the frame of the anchor pose (the NEWEST pose by
    default: x forward, y left of the car now) and yaw is made relative to the anchor heading.
 
-Absolute position and heading in the city are therefore not visible to the model (they would be
-a shortcut that does not transfer to another city, road or intersection approach); only the
-shape of the motion is. The newest pose is the default anchor because the online detector judges
-the car as it is now and the recent poses are the most informative; ``anchor="first"`` is kept
-for experiments.
+With ``anchor="last"`` or ``"first"`` absolute position and heading in the city are not visible
+to the model; only the shape of the motion is, which transfers to another city but cannot see a
+lane-detection offset: a car driving 5 cm beside the lane centre has the same shape as one on
+it. ``anchor="world"`` (the paper's FailureNet input, and the default in config/train.yaml) keeps
+x, y in the world frame, so the network learns where this city's lanes are and sees the offset;
+yaw is still made relative to the newest pose (unwrapped), so the +-pi seam never shows. A
+world-anchored model belongs to the map it was trained on (the checkpoint records the dataset).
+``anchor="lane"`` describes each pose relative to the HD map's lanes (:mod:`lane_frame`): the
+distance travelled (m, relative to the newest pose), the signed lateral offset from the nearest
+lane centre (m) and the heading error (rad): what a lane-detection offset or a weaving car changes,
+independent of where in the city the window was taken. It needs the map (``map_name``).
 
 On top, a featurization per model kind (see :data:`FEATURIZERS`):
 
@@ -33,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 FEATURIZERS = ("sequence", "flat", "speed", "fft")
-ANCHORS = ("last", "first")
+ANCHORS = ("last", "first", "world", "lane")
 
 
 def check_windows(X, L: int | None = None, where: str = "X") -> np.ndarray:
@@ -48,13 +54,37 @@ def check_windows(X, L: int | None = None, where: str = "X") -> np.ndarray:
     return X
 
 
-def to_local_frame(X, anchor: str = "last") -> np.ndarray:
-    """World-frame windows [N, L, 3] -> anchor-pose frame (x, y, unwrapped relative yaw) [N, L, 3]."""
+def to_lane_frame(X, map_name: str) -> np.ndarray:
+    """World-frame windows [N, L, 3] -> (distance travelled rel. to the newest pose m, lateral
+    offset d m, heading error rad) per pose [N, L, 3]."""
+    from intersection_manager.lane_frame import lane_frame_for
+
+    X = check_windows(X)
+    n, L, _ = X.shape
+    d, err = lane_frame_for(map_name).project(X[:, :, :2].reshape(-1, 2), X[:, :, 2].reshape(-1))
+    step = np.hypot(np.diff(X[:, :, 0], axis=1), np.diff(X[:, :, 1], axis=1))
+    travelled = np.concatenate([np.zeros((n, 1)), np.cumsum(step, axis=1)], axis=1)
+    out = np.empty_like(X)
+    out[:, :, 0] = travelled - travelled[:, -1:]
+    out[:, :, 1] = d.reshape(n, L)
+    out[:, :, 2] = err.reshape(n, L)
+    return out
+
+
+def to_local_frame(X, anchor: str = "last", map_name: str = "minicity") -> np.ndarray:
+    """World-frame windows [N, L, 3] -> anchor-pose frame (x, y, unwrapped relative yaw) [N, L, 3]
+    (or the lane frame for ``anchor="lane"``)."""
     if anchor not in ANCHORS:
         raise ValueError(f"anchor must be one of {ANCHORS}, got {anchor!r}")
+    if anchor == "lane":
+        return to_lane_frame(X, map_name)
     X = check_windows(X)
-    idx = -1 if anchor == "last" else 0
+    idx = 0 if anchor == "first" else -1
     yaw = np.unwrap(X[:, :, 2], axis=1)
+    if anchor == "world":
+        out = X.copy()
+        out[:, :, 2] = yaw - yaw[:, -1:]
+        return out
     ref = X[:, idx, :2]
     ref_yaw = yaw[:, idx]
     cos, sin = np.cos(ref_yaw)[:, None], np.sin(ref_yaw)[:, None]
@@ -84,11 +114,11 @@ def fft_magnitudes(local, first_mode: int = 1) -> np.ndarray:
     return spectrum.transpose(0, 2, 1).reshape(len(local), -1)
 
 
-def featurize(X, featurizer: str, rate_hz: float, anchor: str = "last") -> np.ndarray:
+def featurize(X, featurizer: str, rate_hz: float, anchor: str = "last", map_name: str = "minicity") -> np.ndarray:
     """Un-normalized features of world-frame windows for one featurizer (see module doc)."""
     if featurizer not in FEATURIZERS:
         raise ValueError(f"featurizer must be one of {FEATURIZERS}, got {featurizer!r}")
-    local = to_local_frame(X, anchor)
+    local = to_local_frame(X, anchor, map_name)
     if featurizer == "sequence":
         return local
     if featurizer == "flat":
@@ -111,6 +141,7 @@ class Preprocessor:
     L: int = 20
     rate_hz: float = 2.0
     anchor: str = "last"
+    map_name: str = "minicity"
     mean: list = field(default_factory=list)
     std: list = field(default_factory=list)
 
@@ -149,7 +180,7 @@ class Preprocessor:
     def fit(self, X_train) -> "Preprocessor":
         """Fit the standardization on training windows [N, L, 3]; returns self."""
         feats = featurize(check_windows(X_train, self.L, "training windows"), self.featurizer,
-                          self.rate_hz, self.anchor)
+                          self.rate_hz, self.anchor, self.map_name)
         axes = (0, 1) if self.featurizer == "sequence" else (0,)
         std = feats.std(axis=axes)
         self._set_stats(feats.mean(axis=axes), np.where(std > 1e-9, std, 1.0))
@@ -159,16 +190,16 @@ class Preprocessor:
         """World-frame windows [N, L, 3] -> standardized float32 features [N, *feature_shape]."""
         if not self.fitted:
             raise RuntimeError("Preprocessor.transform before fit (no normalization statistics)")
-        feats = featurize(check_windows(X, self.L), self.featurizer, self.rate_hz, self.anchor)
+        feats = featurize(check_windows(X, self.L), self.featurizer, self.rate_hz, self.anchor, self.map_name)
         return ((feats - self._mean) / self._std).astype(np.float32)
 
     def to_dict(self) -> dict:
         return {"featurizer": self.featurizer, "L": self.L, "rate_hz": self.rate_hz,
-                "anchor": self.anchor, "mean": list(self.mean), "std": list(self.std)}
+                "anchor": self.anchor, "map_name": self.map_name, "mean": list(self.mean), "std": list(self.std)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Preprocessor":
-        unknown = set(d) - {"featurizer", "L", "rate_hz", "anchor", "mean", "std"}
+        unknown = set(d) - {"featurizer", "L", "rate_hz", "anchor", "map_name", "mean", "std"}
         if unknown:
             raise ValueError(f"preprocessing: unknown keys {sorted(unknown)}")
         return cls(**d)

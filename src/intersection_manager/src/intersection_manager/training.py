@@ -29,7 +29,7 @@ SPLITS = ("train", "val", "test")
 ARRAYS = {"X": np.float32, "y": np.uint8, "mode": np.uint8, "run": np.int32, "t_end": np.float64}
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
 COMMON_KEYS = ("seed", "epochs", "batch_size", "lr", "weight_decay", "grad_clip", "patience",
-               "early_stopping", "num_threads", "deterministic", "anchor", "progress")
+               "early_stopping", "num_threads", "deterministic", "anchor", "progress", "class_balance")
 
 
 # ----------------------------------------------------------------------------- dataset I/O
@@ -140,14 +140,27 @@ def set_determinism(seed: int, num_threads: int, deterministic: bool = True) -> 
 
 # ----------------------------------------------------------------------------- training loop
 
-def _loss_and_accuracy(model, features, labels, batch_size: int = 4096) -> tuple[float, float]:
+def class_weights(labels: torch.Tensor, balance: bool) -> torch.Tensor:
+    """Per-sample BCE weights. With ``balance`` the safe and unsafe classes weigh the same in
+    total (four failure modes against one nominal class would otherwise teach "always unsafe")."""
+    if not balance:
+        return torch.ones_like(labels)
+    n, n_pos = len(labels), float(labels.sum())
+    if n_pos in (0.0, float(n)):
+        return torch.ones_like(labels)
+    return torch.where(labels > 0.5, n / (2.0 * n_pos), n / (2.0 * (n - n_pos)))
+
+
+def _loss_and_accuracy(model, features, labels, weights=None, batch_size: int = 4096) -> tuple[float, float]:
     model.eval()
+    weights = torch.ones_like(labels) if weights is None else weights
     loss_sum, correct = 0.0, 0
     with torch.inference_mode():
         for i in range(0, len(labels), batch_size):
             logits = model(features[i:i + batch_size])
             yb = labels[i:i + batch_size]
-            loss_sum += torch.nn.functional.binary_cross_entropy_with_logits(logits, yb, reduction="sum").item()
+            loss_sum += torch.nn.functional.binary_cross_entropy_with_logits(
+                logits, yb, weight=weights[i:i + batch_size], reduction="sum").item()
             correct += ((logits >= 0).float() == yb).sum().item()
     return loss_sum / len(labels), correct / len(labels)
 
@@ -174,7 +187,8 @@ def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> 
     prev_deterministic = torch.are_deterministic_algorithms_enabled()
     set_determinism(cfg["seed"], cfg["num_threads"], cfg["deterministic"])
     try:
-        pre = Preprocessor(FEATURIZER_OF[kind], L, rate_hz, cfg["anchor"]).fit(X_train)
+        map_name = manifest.get("params", {}).get("map_name", "minicity")
+        pre = Preprocessor(FEATURIZER_OF[kind], L, rate_hz, cfg["anchor"], map_name).fit(X_train)
         f_train = torch.from_numpy(pre.transform(X_train))
         f_val = torch.from_numpy(pre.transform(X_val))
         t_train = torch.from_numpy(y_train.astype(np.float32))
@@ -185,6 +199,8 @@ def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> 
         optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]),
                                      weight_decay=float(cfg["weight_decay"]))
         generator = torch.Generator().manual_seed(int(cfg["seed"]))
+        w_train = class_weights(t_train, bool(cfg["class_balance"]))
+        w_val = class_weights(t_val, bool(cfg["class_balance"]))
         batch_size, n = int(cfg["batch_size"]), len(t_train)
         by_accuracy = cfg["early_stopping"] == "val_accuracy"
 
@@ -198,7 +214,7 @@ def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> 
             for idx in torch.randperm(n, generator=generator).split(batch_size):
                 xb, yb = f_train[idx], t_train[idx]
                 logits = model(xb)
-                loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, yb)
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, yb, weight=w_train[idx])
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 if cfg["grad_clip"]:
@@ -206,7 +222,7 @@ def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> 
                 optimizer.step()
                 loss_sum += loss.item() * len(idx)
                 correct += ((logits.detach() >= 0).float() == yb).sum().item()
-            val_loss, val_acc = _loss_and_accuracy(model, f_val, t_val)
+            val_loss, val_acc = _loss_and_accuracy(model, f_val, t_val, w_val)
             row = {"epoch": epoch, "train_loss": loss_sum / n, "train_accuracy": correct / n,
                    "val_loss": val_loss, "val_accuracy": val_acc}
             history.append(row)
