@@ -4,7 +4,7 @@ ROOT := $(CURDIR)
 ENV := source $(ROOT)/env.sh
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-unit test-integration bench lint table2 clean
+.PHONY: setup demo test test-unit test-integration bench lint table2 ship-models clean
 
 setup:  ## install ROS 1, the venv and build the catkin workspace (idempotent)
 	@bash scripts/setup.sh
@@ -26,6 +26,12 @@ lint: setup  ## catkin_lint -W2 of the workspace: errors fail
 
 bench: setup  ## run bench/bench_*.py and write bench/RESULTS.md
 	@$(ENV) && python bench/run_all.py --out bench/RESULTS.md
+
+table2: setup  ## regenerate data, train every network, write the validation table (data/table2/)
+	@$(ENV) && scripts/table2.sh data/table2
+
+ship-models: setup  ## as table2, then copy the models and the table into the repository
+	@$(ENV) && SHIP=1 scripts/table2.sh data/table2
 
 clean:
 	rm -rf catkin_ws/build catkin_ws/devel .setup-stamp

@@ -123,11 +123,13 @@ class AutonomyDriver:
         x, y, yaw = (float(v) for v in pose[:3])
         s, _ = self.planner._localize(x, y, yaw)
         pts, st, box = self.planner._route_polyline()
-        window = (st >= s - 0.1) & (st <= s + 1.5)
-        if np.count_nonzero(window) < 2:
+        # the window of the (increasing) route stations is contiguous: slice it
+        a = int(np.searchsorted(st, s - 0.1, side="left"))     # first station >= s - 0.1
+        b = int(np.searchsorted(st, s + 1.5, side="right"))    # first station > s + 1.5
+        if b - a < 2:
             return {}
-        return map_lane_lines(pts[window], (x, y, yaw), self.map.lane_width, self.lane_offset,
-                              skip_mask=box[window])
+        return map_lane_lines(pts[a:b], (x, y, yaw), self.map.lane_width, self.lane_offset,
+                              skip_mask=box[a:b], normals=self.planner.route_normals().window(a, b))
 
     def step(self, t: float, pose, measured_speed: float = None, lane_detection=None, perceived_cars=(),
              intersection_permission=None, pose_stamp: float = None) -> DriverOutput:
@@ -182,7 +184,9 @@ class FleetDriver:
         from minicity_sim.perception import perceived_cars
 
         state = world.state
-        seen = perceived_cars(state[:, :3], self.sensor_range, self.sensor_fov)
+        # a lone car sees nobody: skip the all-pairs geometry (same empty [0,3] result)
+        seen = (perceived_cars(state[:, :3], self.sensor_range, self.sensor_fov) if world.n > 1
+                else [np.zeros((0, 3))])
         steer = np.zeros(world.n)
         speed = np.zeros(world.n)
         for i, drv in enumerate(self.drivers):

@@ -150,11 +150,58 @@ def _as_points(points) -> np.ndarray:
     return arr[:, :2]
 
 
+def polyline_gradient(points: np.ndarray) -> np.ndarray:
+    """``np.gradient(points, axis=0)`` (unit spacing, N >= 2) as plain slice differences.
+
+    Central differences inside, one-sided at the ends; the same arithmetic as numpy's, so the
+    result is bit-identical, without np.gradient's per-call overhead on short paths.
+    """
+    points = np.asarray(points, dtype=float)
+    out = np.empty_like(points)
+    out[1:-1] = (points[2:] - points[:-2]) / 2.0
+    out[0] = points[1] - points[0]
+    out[-1] = points[-1] - points[-2]
+    return out
+
+
+def _unit_left_normals(tangent: np.ndarray) -> np.ndarray:
+    """Unit left normals of tangents [N,2] (tangents are overwritten)."""
+    tangent /= np.maximum(np.sqrt(tangent[:, 0] * tangent[:, 0] + tangent[:, 1] * tangent[:, 1]), 1e-12)[:, None]
+    out = np.empty_like(tangent)
+    out[:, 0] = -tangent[:, 1]
+    out[:, 1] = tangent[:, 0]
+    return out
+
+
 def polyline_normals(points: np.ndarray) -> np.ndarray:
     """Unit left normals [N,2] of a polyline."""
-    tangent = np.gradient(points, axis=0) if len(points) > 1 else np.array([[1.0, 0.0]])
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    return np.column_stack((-tangent[:, 1], tangent[:, 0]))
+    tangent = polyline_gradient(points) if len(points) > 1 else np.array([[1.0, 0.0]])
+    return _unit_left_normals(tangent)
+
+
+class PolylineNormals:
+    """Normals of every contiguous window ``points[a:b]`` of one polyline, precomputed once.
+
+    ``window(a, b)`` equals ``polyline_normals(points[a:b])``: central-difference normals inside,
+    one-sided at the window's ends (the per-tick lane-line stand-in offsets a moving window of the
+    route centreline; this keeps its result exactly while computing the normals once per route).
+    """
+
+    def __init__(self, points: np.ndarray):
+        points = np.asarray(points, dtype=float)[:, :2]
+        self.n = len(points)
+        if self.n < 2:
+            raise ValueError(f"PolylineNormals: need >= 2 points, got {self.n}")
+        self.central = polyline_normals(points)
+        self.forward = _unit_left_normals(np.diff(points, axis=0))   # [N-1], segment i -> i+1
+
+    def window(self, a: int, b: int) -> np.ndarray:
+        if not (0 <= a and b <= self.n and b - a >= 2):
+            raise ValueError(f"PolylineNormals.window: need 0 <= a, b - a >= 2, b <= {self.n}; got ({a}, {b})")
+        out = self.central[a:b].copy()
+        out[0] = self.forward[a]
+        out[-1] = self.forward[b - 2]
+        return out
 
 
 def offset_polyline(points: np.ndarray, d) -> np.ndarray:
@@ -164,19 +211,20 @@ def offset_polyline(points: np.ndarray, d) -> np.ndarray:
 
 def project_on_polyline(points: np.ndarray, polyline: np.ndarray) -> tuple:
     """Station (m along ``polyline``) and signed lateral offset (+ left) of each point [K,2]."""
-    a, ab = polyline[:-1], np.diff(polyline, axis=0)
-    seg_len = np.maximum(np.linalg.norm(ab, axis=1), 1e-12)
-    cum = np.concatenate(([0.0], np.cumsum(seg_len)))
-    rel = points[:, None, :] - a[None]  # [K,S,2]
-    u = np.clip(np.einsum("ksj,sj->ks", rel, ab) / seg_len**2, 0.0, 1.0)
-    closest = a[None] + u[..., None] * ab[None]
-    dist = np.linalg.norm(points[:, None, :] - closest, axis=2)
-    i = np.argmin(dist, axis=1)
+    ax, ay = polyline[:-1, 0], polyline[:-1, 1]
+    abx, aby = polyline[1:, 0] - ax, polyline[1:, 1] - ay
+    seg_len = np.maximum(np.sqrt(abx * abx + aby * aby), 1e-12)
+    px, py = points[:, 0:1], points[:, 1:2]
+    rx, ry = px - ax, py - ay  # [K,S]
+    u = np.minimum(np.maximum((rx * abx + ry * aby) / seg_len**2, 0.0), 1.0)
+    dx, dy = px - (ax + u * abx), py - (ay + u * aby)
+    i = np.argmin(np.sqrt(dx * dx + dy * dy), axis=1)
     k = np.arange(len(points))
-    tx, ty = ab[i, 0] / seg_len[i], ab[i, 1] / seg_len[i]
-    rx, ry = rel[k, i, 0], rel[k, i, 1]
-    station = cum[i] + u[k, i] * seg_len[i]
-    lateral = tx * ry - ty * rx
+    sl = seg_len[i]
+    tx, ty = abx[i] / sl, aby[i] / sl
+    cum = np.concatenate(([0.0], np.cumsum(seg_len)))
+    station = cum[i] + u[k, i] * sl
+    lateral = tx * ry[k, i] - ty * rx[k, i]
     return station, lateral
 
 
@@ -193,11 +241,33 @@ def polyline_curvature(points: np.ndarray) -> np.ndarray:
     """|curvature| (1/m) at each point of a polyline (finite differences)."""
     if len(points) < 3:
         return np.zeros(len(points))
-    d1 = np.gradient(points, axis=0)
-    d2 = np.gradient(d1, axis=0)
+    d1 = polyline_gradient(points)
+    d2 = polyline_gradient(d1)
     num = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-    den = np.maximum(np.linalg.norm(d1, axis=1) ** 3, 1e-12)
+    den = np.maximum(np.sqrt(d1[:, 0] * d1[:, 0] + d1[:, 1] * d1[:, 1]) ** 3, 1e-12)
     return num / den
+
+
+def polyline_curvature_slice(points: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """``polyline_curvature(points)[lo:hi]`` computed on ``points[lo-2:hi+2]`` only (same values:
+    a point's curvature depends on its neighbours up to two points away)."""
+    n = len(points)
+    if not 0 <= lo < hi <= n:
+        raise ValueError(f"polyline_curvature_slice: need 0 <= lo < hi <= {n}, got ({lo}, {hi})")
+    if n < 3:
+        return np.zeros(hi - lo)
+    a, b = max(lo - 2, 0), min(hi + 2, n)
+    return polyline_curvature(points[a:b])[lo - a:hi - a]
+
+
+def _median(values: np.ndarray) -> float:
+    """``float(np.median(values))`` of a short 1-D array, without np.median's overhead."""
+    v = np.sort(values)
+    n = len(v)
+    if n == 0 or np.isnan(v[-1]):
+        return float(np.median(values))
+    h = n // 2
+    return float(v[h]) if n % 2 else float((v[h - 1] + v[h]) / 2.0)
 
 
 def extract_lines(detection, min_confidence: float = 0.0) -> dict:
@@ -228,6 +298,10 @@ def extract_lines(detection, min_confidence: float = 0.0) -> dict:
             pts = get("points")
         conf = get("confidence", 1.0)
         if role not in ROLES or pts is None or (conf is not None and float(conf) < min_confidence):
+            continue
+        if isinstance(pts, np.ndarray) and pts.dtype != object:
+            if len(pts) >= 2:
+                lines[role] = _as_points(pts).copy()   # already an array: no per-point round trip
             continue
         pts = [(p.x, p.y) if hasattr(p, "x") else p for p in pts]
         if len(pts) >= 2:
@@ -283,7 +357,8 @@ def to_world(points_bl, pose) -> np.ndarray:
 
 
 def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, lateral_offset_m: float = 0.0,
-                   view_min: float = 0.2, view_max: float = 1.2, fov: float = 1.4, skip_mask=None) -> dict:
+                   view_min: float = 0.2, view_max: float = 1.2, fov: float = 1.4, skip_mask=None,
+                   normals: np.ndarray = None) -> dict:
     """SIL stand-in for the camera + detector: the ego lane's boundaries from the HD map, in base_link.
 
     ``center`` (the yellow line, ego lane's left boundary) and ``right`` (the outer white line) are
@@ -291,10 +366,13 @@ def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, latera
     inside the camera ``fov`` (rad) and not inside an intersection box (``skip_mask``, bool per
     centreline point: no paint there). The lane-offset failure hook is the detector's
     (:mod:`minicity_autonomy.lane_detection`): ``lateral_offset_m`` shifts the outer line only, so
-    the centreline the planner derives moves by about ``lateral_offset_m / 2``.
+    the centreline the planner derives moves by about ``lateral_offset_m / 2``. ``normals``: the
+    centreline's unit left normals if already known (default :func:`polyline_normals`).
     """
-    center = offset_polyline(centerline_world, 0.5 * lane_width)
-    right = offset_polyline(centerline_world, -0.5 * lane_width + lateral_offset_m)
+    if normals is None:
+        normals = polyline_normals(centerline_world)
+    center = centerline_world + 0.5 * lane_width * normals
+    right = centerline_world + (-0.5 * lane_width + lateral_offset_m) * normals
     out = {}
     for role, line in (("center", center), ("right", right)):
         bl = to_base_link(line, pose)
@@ -320,6 +398,8 @@ class Planner:
         self._turn_index = 0
         self.route = list(route) if route else []  # lane ids, route[0] = current lane
         self._cache_key = None
+        self._route_normals = None
+        self._loc_key = self._loc_route = self._loc_result = None
         self._approach = None  # state of the current stop-line approach
         self._approach_of_lane = {a.lane_id: (iid, a) for iid, it in city_map.intersections.items()
                                   for a in it.approaches}
@@ -350,7 +430,16 @@ class Planner:
             self.route.append(nxt)
 
     def _localize(self, x: float, y: float, yaw: float):
-        """(s, d) on route[0], advancing the route as lanes are passed; re-routes when off route."""
+        """(s, d) on route[0], advancing the route as lanes are passed; re-routes when off route.
+
+        Calling it again with the same pose and route returns the same (s, d) without changing the
+        route, so that result is cached (the SIL lane-line stand-in and the plan of one tick both
+        localize the same pose). A re-route is not cached: the next call may still advance it.
+        """
+        key = (x, y, yaw)
+        if key == self._loc_key and self.route == self._loc_route:
+            return self._loc_result
+        self._loc_key = None
         if not self.route:
             lane_id, _, _ = self.map.nearest_lane(x, y, yaw)
             self.route = [lane_id]
@@ -370,6 +459,8 @@ class Planner:
             self.route = [lane_id]
             self._extend_route()
             s, d = self.map.frenet(lane_id, x, y)
+            return s, d
+        self._loc_key, self._loc_route, self._loc_result = key, list(self.route), (s, d)
         return s, d
 
     def _route_polyline(self):
@@ -388,7 +479,15 @@ class Planner:
             self._route_pts = np.vstack(pts)
             self._route_s = np.concatenate(stations)
             self._route_box = np.concatenate(in_box)
+            self._route_normals = None
         return self._route_pts, self._route_s, self._route_box
+
+    def route_normals(self) -> PolylineNormals:
+        """Window normals of the current route polyline (cached with it)."""
+        pts = self._route_polyline()[0]
+        if self._route_normals is None:
+            self._route_normals = PolylineNormals(pts)
+        return self._route_normals
 
     def _map_path(self, s0: float):
         pts, st, box = self._route_polyline()
@@ -408,10 +507,11 @@ class Planner:
     # ---- speed pieces ------------------------------------------------------------------------
     def _turn_speed(self, path: np.ndarray, stations: np.ndarray, s0: float, desired: float) -> float:
         p = self.params
-        ahead = (stations >= s0) & (stations <= s0 + p.curvature_preview)
-        if np.count_nonzero(ahead) < 3:
+        ahead = np.flatnonzero((stations >= s0) & (stations <= s0 + p.curvature_preview))
+        if len(ahead) < 3:
             return desired
-        kappa = float(np.max(polyline_curvature(path)[ahead]))
+        # the preview is a contiguous run of the (increasing) stations: curvature of that slice only
+        kappa = float(np.max(polyline_curvature_slice(path, int(ahead[0]), int(ahead[-1]) + 1)))
         if kappa < 1e-6:
             return desired
         return max(min(desired, math.sqrt(p.max_lateral_accel / kappa)), p.min_turn_speed_ratio * desired)
@@ -499,7 +599,7 @@ class Planner:
                 st_c, lat_c = project_on_polyline(center_w, path)
                 valid = ~np.interp(st_c, stations - stations[0], in_box.astype(float)).astype(bool)
                 if np.any(valid):
-                    correction = float(np.median(lat_c[valid])) * p.detection_weight
+                    correction = _median(lat_c[valid]) * p.detection_weight
                     used = True
         if used and correction != 0.0:
             fade = np.ones(len(path))

@@ -260,6 +260,7 @@ class CityMap:
         self._box_tests = [(iid, _PolygonTest(it.box)) for iid, it in self.intersections.items()]
         self._zone_tests = [(iid, a.lane_id, _PolygonTest(a.entrance_zone))
                             for iid, it in self.intersections.items() for a in it.approaches]
+        self._seg_cache = {}
 
     def __repr__(self):
         return (f"CityMap({self.name!r}, {len(self.lanes)} lanes, "
@@ -272,25 +273,34 @@ class CityMap:
             raise KeyError(f"map {self.name!r} has no lane {lane_id!r}") from None
 
     # ---- lane-relative coordinates ------------------------------------------------------------
-    @staticmethod
-    def _project(lane: Lane, x, y):
+    def _segments(self, lane: Lane):
+        """Cached per-lane segment arrays (ax, ay, abx, aby, |ab|^2) for :meth:`_project`."""
+        seg = self._seg_cache.get(lane.id)
+        if seg is None or seg[0] is not lane.centerline:
+            p = lane.centerline
+            ab = np.diff(p, axis=0)
+            seg_len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+            seg = (p, np.ascontiguousarray(p[:-1, 0]), np.ascontiguousarray(p[:-1, 1]),
+                   np.ascontiguousarray(ab[:, 0]), np.ascontiguousarray(ab[:, 1]), seg_len2)
+            self._seg_cache[lane.id] = seg
+        return seg
+
+    def _project(self, lane: Lane, x, y):
         """Project a point on a lane's polyline: (s, d, segment index)."""
-        p = lane.centerline
-        a, ab = p[:-1], np.diff(p, axis=0)
-        seg_len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-        q = np.array([x, y], float)
-        t = np.clip(np.einsum("ij,ij->i", q - a, ab) / seg_len2, 0.0, 1.0)
-        closest = a + t[:, None] * ab
-        dist2 = np.sum((q - closest) ** 2, axis=1)
-        i = int(np.argmin(dist2))
+        _, ax, ay, abx, aby, seg_len2 = self._segments(lane)
+        x, y = float(x), float(y)
+        rx, ry = x - ax, y - ay
+        t = np.minimum(np.maximum((rx * abx + ry * aby) / seg_len2, 0.0), 1.0)
+        dx, dy = x - (ax + t * abx), y - (ay + t * aby)
+        i = int(np.argmin(dx * dx + dy * dy))
         seg_len = math.sqrt(seg_len2[i])
-        tx, ty = ab[i] / seg_len
-        rx, ry = q - a[i]
+        tx, ty = abx[i] / seg_len, aby[i] / seg_len
+        rx, ry = x - ax[i], y - ay[i]
         along = rx * tx + ry * ty
         # beyond the ends, extrapolate along the end tangent so s stays continuous
         if i == 0 and along < 0:
             s = along
-        elif i == len(ab) - 1 and along > seg_len:
+        elif i == len(abx) - 1 and along > seg_len:
             s = lane.s[i] + along
         else:
             s = lane.s[i] + t[i] * seg_len
@@ -339,7 +349,8 @@ class CityMap:
     def in_intersection(self, x: float, y: float):
         """Id of the intersection box containing (x, y), or None."""
         for iid, test in self._box_tests:
-            if test([[x, y]])[0]:
+            # bounding-box reject first (the test does the same check, with more overhead)
+            if test.lo[0] <= x <= test.hi[0] and test.lo[1] <= y <= test.hi[1] and test([[x, y]])[0]:
                 return iid
         return None
 
@@ -364,7 +375,7 @@ class CityMap:
     def entrance_zone_of(self, x: float, y: float):
         """(intersection_id, approach_lane_id) whose entrance zone contains (x, y), or None."""
         for iid, lane_id, test in self._zone_tests:
-            if test([[x, y]])[0]:
+            if test.lo[0] <= x <= test.hi[0] and test.lo[1] <= y <= test.hi[1] and test([[x, y]])[0]:
                 return iid, lane_id
         return None
 

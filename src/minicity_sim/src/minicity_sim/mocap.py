@@ -90,6 +90,8 @@ class Mocap:
         self.next_time = 0.0
         self.dropout_until = np.full(self.n, -np.inf)
         self._was_visible = np.ones(self.n, bool)
+        self._noise_std = np.array([self.params.position_noise_std_m, self.params.position_noise_std_m,
+                                    self.params.yaw_noise_std_rad])
 
     def body_poses(self, rear_axle_poses) -> np.ndarray:
         """[N,3] rigid-body poses from rear-axle poses [N,3] (x, y, yaw)."""
@@ -102,18 +104,27 @@ class Mocap:
         """One sample at time t: (visible bool[N], noisy body poses [N,3]); dropped cars are NaN."""
         p = self.params
         start = self.rng.random(self.n) < p.dropout_rate_per_s * self.period
-        start &= self._was_visible & (t >= self.dropout_until)   # one sample visible between dropouts
-        if np.any(start):
+        start &= self._was_visible
+        start &= t >= self.dropout_until   # one sample visible between dropouts
+        if np.count_nonzero(start):
             lo, hi = p.dropout_duration_s
             self.dropout_until[start] = t + self.rng.uniform(lo, hi, int(start.sum()))
         visible = t >= self.dropout_until
         self._was_visible = visible
-        poses = self.body_poses(rear_axle_poses)
-        noise = self.rng.normal(size=(self.n, 3)) * np.array(
-            [p.position_noise_std_m, p.position_noise_std_m, p.yaw_noise_std_rad])
-        poses = poses + noise
-        poses[:, 2] = (poses[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        poses[~visible] = np.nan
+        # body pose + noise, the same arithmetic as body_poses(...) + noise in fewer numpy calls
+        rear = np.asarray(rear_axle_poses, float)
+        yaw = rear[:, 2]
+        poses = self.rng.standard_normal((self.n, 3))   # the same draws as normal(size=...)
+        poses *= self._noise_std
+        off = p.body_offset_x_m
+        poses[:, 0] += rear[:, 0] + off * np.cos(yaw)
+        poses[:, 1] += rear[:, 1] + off * np.sin(yaw)
+        poses[:, 2] += yaw
+        poses[:, 2] += np.pi
+        poses[:, 2] %= 2 * np.pi
+        poses[:, 2] -= np.pi
+        if np.count_nonzero(visible) < self.n:
+            poses[~visible] = np.nan
         return visible, poses
 
     def poll(self, t: float, rear_axle_poses):

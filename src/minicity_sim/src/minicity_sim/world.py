@@ -169,7 +169,8 @@ class World:
         pairs = set(colliding_pairs(corners))
         on = self.map.on_road_many(corners.reshape(-1, 2), self.departure_margin_m)
         off = ~on.reshape(self.n, 4).all(axis=1)
-        if record:
+        new_departures = np.flatnonzero(off & ~self.off_road) if record else ()
+        if record and (len(new_departures) or not pairs <= self.colliding):
             centre = corners.mean(axis=1)
             for i, j in sorted(pairs - self.colliding):
                 x, y = (centre[i] + centre[j]) / 2
@@ -177,7 +178,7 @@ class World:
                 log.info("t=%.2f collision %s-%s", self.t, self.names[i], self.names[j])
                 if self.freeze_on_collision:
                     self.frozen[[i, j]] = True
-            for i in np.flatnonzero(off & ~self.off_road):
+            for i in new_departures:
                 self.events.append(Event(self.t, "road_departure", (int(i),),
                                          float(centre[i, 0]), float(centre[i, 1])))
                 log.info("t=%.2f road departure %s", self.t, self.names[i])
