@@ -7,10 +7,11 @@
   <arg name="prefix" default="$(env HOME)/minicity_bags/session" doc="bag path prefix (a timestamp is appended)"/>
   <arg name="split_duration" default="5m" doc="start a new bag after this long (rosbag record --duration syntax)"/>
   <arg name="compression" default="--lz4" doc="--lz4, --bz2 or empty"/>
+  <arg name="chunksize" default="64" doc="KB per chunk: smaller loses less on a crash (what is not yet written is lost)"/>
   <arg name="ground_truth" default="true" doc="also record the SIL's exact poses (/car*/ground_truth/pose)"/>
   <arg name="topics" default="/vrpn_client_node/[^/]+/pose|/[^/]+/failure_status|/[^/]+/ackermann_cmd|/[^/]+/autonomy/cmd_raw|/[^/]+/intersection_warning|/intersection/(failure_estimates|signal_state|release)|/intersection/[^/]+/failure_estimates|/sim/collisions|/[^/]+/mux/selected"/>
   <arg name="gt_topics" value="|/[^/]+/ground_truth/pose" if="$(arg ground_truth)"/>
   <arg name="gt_topics" value="" unless="$(arg ground_truth)"/>
   <node pkg="rosbag" type="record" name="recorder" output="screen"
-        args="-o $(arg prefix) --split --duration=$(arg split_duration) $(arg compression) -e ($(arg topics)$(arg gt_topics))"/>
+        args="-o $(arg prefix) --split --duration=$(arg split_duration) --chunksize=$(arg chunksize) $(arg compression) -e ($(arg topics)$(arg gt_topics))"/>
 </launch>

@@ -13,7 +13,11 @@ EPOCHS="${EPOCHS:-}"
 mkdir -p "$OUT"
 cd "$ROOT"
 start=$(date +%s)
-minicity generate --hours "$HOURS" --run-minutes 2 --seed "$SEED" --out "$OUT/bags" --no-progress
+if [ -f "$OUT/bags/generate_manifest.json" ] && [ "${REGEN:-0}" != 1 ]; then
+  echo "table2: reusing the bags in $OUT/bags (REGEN=1 to generate them again)"
+else
+  minicity generate --hours "$HOURS" --run-minutes 2 --seed "$SEED" --out "$OUT/bags" --no-progress
+fi
 minicity dataset "$OUT"/bags/*.bag --out "$OUT/dataset"
 for model in lstm gru cfc mlp speed-mlp fft-mlp; do
   minicity train --model "$model" --data "$OUT/dataset" --out "$OUT/models" --no-progress ${EPOCHS:+--epochs "$EPOCHS"}

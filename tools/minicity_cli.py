@@ -15,6 +15,7 @@ SUBCOMMANDS = {
     "drive-eval": ("minicity_autonomy.cli_drive_eval", "closed-loop SIL driving: laps, turns, lane keeping, collisions"),
     "plot-modes": ("failure_injection.cli_plot_modes", "simulate and plot one trajectory per failure mode"),
     "generate": ("intersection_manager.cli_generate", "batch SIL data generation into ROS 1 bags"),
+    "reindex": ("intersection_manager.cli_reindex", "recover .bag.active files of a crashed rosbag record"),
     "dataset": ("intersection_manager.cli_dataset", "bags -> resampled pose windows with labels and splits"),
     "train": ("intersection_manager.cli_train", "train a FailureNet model or an MLP baseline"),
     "evaluate": ("intersection_manager.cli_evaluate", "the paper's accuracy table on a dataset's test split"),
