@@ -122,11 +122,25 @@ class RosSession:
         return "\n".join(parts)
 
     def stop(self, proc: subprocess.Popen) -> None:
+        """Stop a process this session started (SIGINT first, like Ctrl-C) and forget it."""
         _stop(proc)
+        if proc in self.procs:
+            self.procs.remove(proc)
+
+    def crash(self, proc: subprocess.Popen) -> None:
+        """SIGKILL a process group, as a crash or power loss would, and forget it."""
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait(10)
+        if proc in self.procs:
+            self.procs.remove(proc)
 
     def close(self) -> None:
         for p in reversed(self.procs):
             _stop(p)
+        self.procs.clear()
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 

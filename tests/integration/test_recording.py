@@ -1,7 +1,5 @@
 """record.launch with the real rosbag record: a clean close on Ctrl-C, and a crash's .bag.active
 recovered by `minicity reindex` (real rosbag reindex), then readable by our ingestion."""
-import os
-import signal
 import subprocess
 import time
 
@@ -36,8 +34,7 @@ def test_clean_close_and_crash_recovery(ros, rospy_node, tmp_path):
 
     crash = ros.launch("launch/record.launch", prefix=str(tmp_path / "crash"), compression="", chunksize=4)
     publish_poses(2.0)
-    os.killpg(crash.pid, signal.SIGKILL)   # a crash: the bag is left unindexed
-    crash.wait(10)
+    ros.crash(crash)   # SIGKILL: the bag is left unindexed
     active = list(tmp_path.glob("crash*.bag.active"))
     assert len(active) == 1
     out = subprocess.run(["minicity", "reindex", str(tmp_path)], capture_output=True, text=True, env=ros.env)

@@ -1,0 +1,38 @@
+"""Every system launch file parses with real roslaunch, names the nodes we expect, and the RViz
+config shows the topics the nodes publish."""
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+EXPECTED = {
+    "sil.launch": {"/minicity_sim", "/camera_sim"},
+    "car.launch": {"/car1/failure_manager", "/car1/lane_detector", "/car1/autonomy", "/car1/noisy_driver",
+                   "/car1/command_mux"},
+    "intersection.launch": {"/failure_detector", "/reservation_manager"},
+    "record.launch": {"/recorder"},
+    "minicity_sil.launch": {"/minicity_sim", "/car1/autonomy", "/car2/command_mux", "/failure_detector"},
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_launch_file_parses_and_names_its_nodes(name):
+    out = subprocess.run(["roslaunch", "--nodes", str(ROOT / "launch" / name)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert EXPECTED[name] <= set(out.stdout.split())
+
+
+def test_hardware_car_remaps_to_the_real_driver_topics():
+    out = subprocess.run(["roslaunch", "--dump-params", str(ROOT / "launch" / "car.launch"), "sim:=false"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    params = yaml.safe_load(out.stdout)
+    assert params["/car1/autonomy/synthetic_manual_driver"] is False
+
+
+def test_rviz_config_shows_the_detector_markers():
+    cfg = yaml.safe_load((ROOT / "launch" / "minicity.rviz").read_text())
+    topics = {d.get("Marker Topic") or d.get("Topic") for d in cfg["Visualization Manager"]["Displays"]}
+    assert "/intersection/markers" in topics and "/car1/plan/path" in topics
