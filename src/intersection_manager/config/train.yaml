@@ -9,7 +9,7 @@ common:
   lr: 1.0e-3            # Adam learning rate; 1
   weight_decay: 0.0     # Adam L2 weight decay; 1
   grad_clip: 1.0        # max gradient 2-norm per step (0 = off); 1
-  patience: 30          # early stopping: epochs without a better val score before stopping; int
+  patience: 15          # early stopping: epochs without a better val score before stopping; int
   early_stopping: val_loss  # val_loss (lower is better) or val_accuracy (higher, ties -> lower loss)
   num_threads: 2        # torch CPU threads (the machine has 2 cores); int
   deterministic: true   # torch.use_deterministic_algorithms: bitwise-reproducible on CPU; bool

@@ -11,7 +11,7 @@ parameters:
   speed_kp: [0.4, 0.6]           # (m/s)/(m/s)
   speed_ki: [0.2, 0.4]           # (m/s)/m
   steering_amplitude: [0.15, 0.25]  # rad, A_delta
-  steering_period: [2.0, 4.0]    # s, T_delta
+  steering_period: [3.0, 5.0]    # s, T_delta (shorter periods are filtered out by the steering lag: hardly any periodic motion)
   speed_noise_low: [-0.12, -0.08]   # m/s, a
   speed_noise_high: [0.15, 0.22]    # m/s, b
   speed_hold: [1.5, 2.5]         # s, T_v
