@@ -84,19 +84,30 @@ def test_reckless_throttle_bursts_vary_speed():
 
 # ---- closed loop on the SIL world, measured from the poses (not internal state) --------------
 def drive(mode, seconds=40.0, seed=2):
+    """One car in the batch SIL; returns what the motion capture saw, as the paper's observer does:
+    20 Hz samples of the 100 Hz mocap body pose (x, y, yaw, speed from the poses), lateral offsets
+    from the lane centre outside the intersection, events, and the car's driver."""
     from minicity_autonomy.driver import FleetDriver
+    from minicity_sim.mocap import Mocap
     from minicity_sim.world import World
 
     world = World("minicity", n_cars=1, rng=np.random.default_rng(seed), dt=0.01)
     fleet = FleetDriver(world, mode, seed=seed)
     world.add_driver(fleet, period_s=0.05)
-    poses, events = [], []
-    for _ in range(int(seconds / 0.05)):
-        events += world.step(5)
-        poses.append(world.state[0].copy())
-    poses = np.array(poses)
+    mocap = Mocap(n_cars=1, rng=np.random.default_rng(seed + 1))
+    samples, events = [], []
+    for _ in range(int(seconds / 0.01)):
+        events += world.step(1)
+        got = mocap.poll(world.t, world.poses)
+        if got is not None and got[1][0] and round(got[0] / 0.01) % 5 == 0:
+            samples.append((got[0], *got[2][0]))
+    samples = np.array(samples)
+    t, xy = samples[:, 0], samples[:, 1:3]
+    k = 5   # speed over 0.25 s: 1 mm of mocap noise on 5 cm steps would swamp a 0.05 s difference
+    speed = np.r_[np.zeros(k), np.hypot(*(xy[k:] - xy[:-k]).T) / (t[k:] - t[:-k])]
+    poses = np.column_stack([xy, samples[:, 3], speed])   # x, y, yaw, speed
     d = []
-    for x, y, yaw, _, _ in poses:
+    for x, y, yaw, _ in poses:
         lane, s, dd = world.map.nearest_lane(x, y, yaw)
         if world.map.lanes[lane].kind == "road" and world.map.in_intersection(x, y) is None:
             d.append(dd)
@@ -123,14 +134,17 @@ def test_lane_shift_mean_offset_half_s_bar(nominal_run):
     assert 0.2 < poses[:, 3].mean() < 0.35
 
 
-def test_speeding_faster_than_nominal(nominal_run):
+def test_speeding_faster_than_nominal_and_oscillates_more(nominal_run):
     poses, d, _, _ = drive("speeding")
     assert poses[:, 3].mean() > 0.38 and poses[:, 3].mean() > nominal_run[0][:, 3].mean() + 0.08
+    assert np.percentile(poses[:, 3], 90) == pytest.approx(0.5, abs=0.06)   # on the straights
+    assert np.std(d) > 1.2 * np.std(nominal_run[1])                        # overshoot from the dynamics
 
 
 def test_periodic_yaw_rate_peak(nominal_run):
     poses, d, _, drv = drive("periodic", seconds=60.0)
     yaw_rate = np.diff(np.unwrap(poses[:, 2])) / 0.05
+    yaw_rate = np.convolve(yaw_rate, np.ones(5) / 5, mode="same")          # mocap yaw noise
     yaw_rate -= np.convolve(yaw_rate, np.ones(41) / 41, mode="same")  # remove the road's own curvature
     freqs = np.fft.rfftfreq(len(yaw_rate), 0.05)
     power = np.abs(np.fft.rfft(yaw_rate)) ** 2
@@ -145,7 +159,7 @@ def test_manual_more_speed_variance_than_nominal(nominal_run):
     reckless = poses[100:]
     moving = nominal[:, 3] > 0.15  # nominal stops at the stop line; reckless never does
     assert reckless[:, 3].std() > 2 * nominal[moving, 3].std()
-    yaw_rate = lambda p: np.diff(np.unwrap(p[:, 2])) / 0.05
+    yaw_rate = lambda p: (np.unwrap(p[:, 2])[5:] - np.unwrap(p[:, 2])[:-5]) / 0.25   # over 0.25 s: mocap yaw noise
     assert yaw_rate(reckless).std() > 1.2 * yaw_rate(nominal).std()
 
 
