@@ -96,6 +96,8 @@ def test_mux_priorities_deadman_and_watchdog(car):
 
 
 def test_runtime_mode_switch_changes_ground_truth_and_noise(car):
+    text = car.rostopic_echo(f"{NS}/failure_status")         # the real rostopic prints the latched status
+    assert 'mode: "nominal"' in text and "param_names" in text
     status = TopicProbe(f"{NS}/failure_status", FailureStatus)
     first = status.wait(1, timeout=10)
     assert first.mode == "nominal" and not first.unsafe
@@ -133,7 +135,11 @@ def test_lane_detector_node_on_rendered_and_bad_frames(car):
 
     def frame(data, encoding="bgr8", w=640, h=480, ch=3):
         return Image(width=w, height=h, encoding=encoding, step=w * ch, data=data)
+    echo = car.popen(["rostopic", "echo", "-n", "1", f"{NS}/lane_lines"], name="echo-lanes")
     stream(pub, lambda: frame(img.tobytes()), 1.0, hz=10)
+    echo.wait(10)
+    from pathlib import Path
+    assert 'role: "center"' in Path(echo.log_path).read_text()
     good = lines.msgs[-1]
     roles = {ln.role for ln in good.lines}
     assert {"right", "center"} <= roles and good.confidence > 0.5

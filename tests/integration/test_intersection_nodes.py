@@ -1,7 +1,7 @@
 """Intersection nodes with a real master, fed hand-made mocap streams: warm-up, warnings only to cars
 in entrance zones, NaN dropping; reservations through the real service."""
-import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -53,6 +53,7 @@ def test_reservations_through_the_service(intersection):
     later = request(vehicle_id="far", entry_lane=a1.lane_id, turn="straight",
                     arrival_time=now + rospy.Duration(25.0), speed=0.3)
     assert later.granted
+    assert "intersection_id: \"I0\"" in intersection.rostopic_echo("/intersection/signal_state")
     state = TopicProbe("/intersection/signal_state", SignalState).wait(1, timeout=5)
     assert "waiting" in state.holders and len(state.approaches) == len(state.states) == 4
 
@@ -70,6 +71,8 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
     estimates = TopicProbe("/intersection/failure_estimates", FailureEstimate, keep=10000)
     warned = TopicProbe("/waiting/intersection_warning", IntersectionWarning)
     not_warned = TopicProbe("/far/intersection_warning", IntersectionWarning)
+    echoes = [(intersection.popen(["rostopic", "echo", "-n", "1", topic], name="echo"), expected) for topic, expected in
+              (("/waiting/intersection_warning", "active: True"), ("/intersection/failure_estimates", "window_length: 20"))]
     time.sleep(3.0)   # discovery of the new mocap topics (every 2 s)
     t0 = rospy.get_time()
     first_estimate = None
@@ -93,5 +96,8 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
     assert not by_vehicle["waiting"][-1].unsafe and not by_vehicle["far"][-1].unsafe
     assert warned.total >= 1 and warned.msgs[-1].active and warned.msgs[-1].flagged_vehicles == ["fast"]
     assert not_warned.total == 0
+    for echo, expected in echoes:                           # what the real rostopic printed
+        echo.wait(10)
+        assert expected in Path(echo.log_path).read_text()
     for p in pubs.values():
         p.unregister()

@@ -60,3 +60,22 @@ def test_commanded_car_moves_as_the_model_says(sil, rospy_node):
     dyaw = np.sum(np.angle(np.exp(1j * np.diff(steady[:, 3]))))
     assert dist / dt == pytest.approx(speed, rel=0.03)
     assert dyaw / dt == pytest.approx(speed * math.tan(steer) / params.wheelbase, rel=0.05)
+
+
+def test_road_departure_is_reported_and_rostopic_echo_shows_it(sil, rospy_node):
+    """Drive car2 in a tight circle (0.74 m radius) off its 0.72 m wide road: the real
+    `rostopic echo` prints the simulator's minicity_msgs/CollisionEvent."""
+    echo = sil.popen(["rostopic", "echo", "-n", "1", "/sim/collisions"], name="echo-collisions")
+    time.sleep(2.0)
+    pub = rospy_node.Publisher("/car2/ackermann_cmd", type(ackermann(rospy_node.Time(0), 0, 0)), queue_size=1)
+    try:
+        end = time.time() + 10.0
+        while time.time() < end and echo.poll() is None:
+            pub.publish(ackermann(rospy_node.Time.now(), 0.42, 0.5))
+            time.sleep(0.02)
+        echo.wait(5)
+    finally:
+        pub.unregister()
+    from pathlib import Path
+    text = Path(echo.log_path).read_text()
+    assert 'kind: "road_departure"' in text and 'vehicle_a: "car2"' in text
