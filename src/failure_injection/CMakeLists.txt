@@ -7,6 +7,7 @@ catkin_package()
 
 catkin_install_python(PROGRAMS
   nodes/failure_manager
+  nodes/joy_reader
   nodes/joy_teleop
   nodes/noisy_driver
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

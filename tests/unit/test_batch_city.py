@@ -127,9 +127,6 @@ def test_nominal_crossing_reserves_and_releases_without_collision(nominal_run):
     assert pair is None or pair["d"] > 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="planner bug: a car refused a reservation overshoots its stop point by "
-                   "more than stop_tolerance (stop_decel 0.4 m/s^2 vs the 0.45 s vehicle lag), and the overshoot "
-                   "rule (to_stop_point < -stop_tolerance -> committed) then takes it into the box without a grant")
 def test_refused_car_waits_at_the_stop_line(nominal_run):
     city, res = nominal_run
     for name in ("carA", "carB"):

@@ -21,6 +21,7 @@ min_turn_speed_ratio: 0.75   # -, turns never slow below this fraction of desire
 min_speed: 0.1               # m/s, slowest non-zero planned speed (below it the car stops)
 curvature_preview: 0.8       # m ahead over which the tightest curvature sets the speed
 stop_decel: 0.4              # m/s^2, comfortable deceleration for stop lines and cars ahead
+stop_lag: 0.45               # s, the car keeps its speed this long before braking takes effect (0.15 s command delay + 0.3 s speed lag)
 stop_line_margin: 0.45       # m, the pose (rear axle) stops this far before the stop line (front bumper ~0.42 m ahead)
 stop_tolerance: 0.06         # m, within this of the stop point counts as stopped at the line
 stop_dwell: 1.0              # s, all-way-stop: wait at least this long at the line

@@ -38,6 +38,7 @@ class OnlineDetectorParams:
     stale_s: float = 1.0
     forget_s: float = 30.0
     clear_after_ticks: int = 4
+    hold_near_box_m: float = 0.5
     absent_hold_ticks: int = 20
     intersection_id: str | None = "I0"
     map_name: str = "minicity"
@@ -137,7 +138,7 @@ class OnlineDetector:
     def __init__(self, detector, L: int | None = None, rate_hz: float | None = None,
                  max_gap_s: float = 0.5, threshold: float | None = None, *, stale_s: float = 1.0,
                  forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
-                 clear_after_ticks: int = 4, absent_hold_ticks: int = 20):
+                 clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -155,7 +156,8 @@ class OnlineDetector:
             model=str(getattr(detector, "name", "detector")), threshold=float(threshold), L=int(L),
             rate_hz=float(rate_hz), max_gap_s=float(max_gap_s), stale_s=float(stale_s),
             forget_s=float(forget_s), clear_after_ticks=int(clear_after_ticks),
-            absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id)
+            absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id,
+            hold_near_box_m=float(hold_near_box_m))
         self.params.validate()
         PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
         self.detector = detector
@@ -173,7 +175,7 @@ class OnlineDetector:
         return cls(detector, params.L, params.rate_hz, params.max_gap_s, params.threshold,
                    stale_s=params.stale_s, forget_s=params.forget_s, city_map=city_map,
                    intersection_id=params.intersection_id, clear_after_ticks=params.clear_after_ticks,
-                   absent_hold_ticks=params.absent_hold_ticks)
+                   absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m)
 
     # ---- input -------------------------------------------------------------------------------
     def push(self, vehicle_id: str, t, x, y, theta) -> bool:
@@ -233,13 +235,23 @@ class OnlineDetector:
                 self._flags[e.vehicle_id] = _Flag(e.probability)
             elif flag is not None:
                 flag.probability, flag.absent = e.probability, 0
-                flag.below += 1
+                if not self._near_box(e.vehicle_id):
+                    flag.below += 1
                 if flag.below >= self.params.clear_after_ticks:
                     del self._flags[e.vehicle_id]
         for vid in [v for v in self._flags if v not in seen]:
             self._flags[vid].absent += 1
             if self._flags[vid].absent > self.params.absent_hold_ticks:
                 del self._flags[vid]
+
+    def _near_box(self, vehicle_id: str) -> bool:
+        """Near or inside the intersection box the models were not trained (the paper removes those
+        windows), so a flag is held there rather than cleared on an out-of-distribution estimate."""
+        track = self._tracks.get(vehicle_id)
+        if self.city_map is None or track is None or track.pose is None or self.params.hold_near_box_m <= 0:
+            return False
+        xy = np.array([track.pose[:2]], float)
+        return bool(self.city_map.near_intersection_many(xy, self.params.hold_near_box_m)[0])
 
     @property
     def flagged(self) -> dict:

@@ -145,7 +145,10 @@ class AutonomyDriver:
         elif self.reckless is not None:
             cmd_steer, cmd_speed = self.reckless.step(t, pose, plan.path)
         else:
-            out = self.controller.step(t, pose, plan.path, plan.desired_speed, measured_speed)
+            # while the mux holds the car for safety the set-point is zero too, so the speed PI does
+            # not wind up and lurch the car forward when the hold is released
+            desired = 0.0 if self.mux.stop_requested else plan.desired_speed
+            out = self.controller.step(t, pose, plan.path, desired, measured_speed)
             cmd_steer, cmd_speed = out.steering_angle, out.speed
         steer, speed = cmd_steer, cmd_speed
         if self.noise is not None and plan.path is not None:

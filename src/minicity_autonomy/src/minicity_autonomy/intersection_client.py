@@ -82,6 +82,9 @@ class IntersectionClient:
     def warned(self, t: float) -> bool:
         return self._warning_t is not None and t - self._warning_t <= self.params.warning_timeout
 
-    def safety_stop(self, t: float, plan) -> bool:
-        """Stop through the mux's safety input: warned and not already inside the box."""
+    def safety_stop(self, t: float, plan, ignore_traffic_rules: bool = False) -> bool:
+        """Stop through the mux's safety input: warned and not already inside the box. A car with
+        traffic-rule compliance off (a failing car, as in the paper) ignores warnings too."""
+        if ignore_traffic_rules:
+            return False
         return self.warned(t) and not (plan is not None and plan.intersection_id is not None)

@@ -58,6 +58,7 @@ class PlannerParams:
     min_speed: float = 0.1
     curvature_preview: float = 0.8
     stop_decel: float = 0.4
+    stop_lag: float = 0.45
     stop_line_margin: float = 0.45
     stop_tolerance: float = 0.06
     stop_dwell: float = 1.0
@@ -517,7 +518,11 @@ class Planner:
         return max(min(desired, math.sqrt(p.max_lateral_accel / kappa)), p.min_turn_speed_ratio * desired)
 
     def _stop_speed(self, distance: float) -> float:
-        return math.sqrt(2.0 * self.params.stop_decel * max(distance, 0.0))
+        """Highest speed from which the car still stops within ``distance``: it keeps going for
+        ``stop_lag`` (actuation delay and speed lag) before braking at ``stop_decel``:
+        v * lag + v^2 / (2 a) = d."""
+        a, lag, d = self.params.stop_decel, self.params.stop_lag, max(distance, 0.0)
+        return a * (math.sqrt(lag * lag + 2.0 * d / a) - lag)
 
     def _perceived_in_view(self, perceived_cars) -> np.ndarray:
         if perceived_cars is None or len(perceived_cars) == 0:
@@ -659,8 +664,9 @@ class Planner:
         state = self._approach
         if state["committed"]:
             return ""
-        if to_stop_point < -p.stop_tolerance:
-            # already past the stop point (overshoot or spawned there): do not stop inside the box
+        if to_stop_point < -p.stop_line_margin:
+            # the rear axle is past the stop line, the car is in the box (spawned there): do not stop
+            # inside it. A braking overshoot of a few cm past the stop point still holds the car.
             state["committed"] = True
             return ""
         if permission is True:
