@@ -4,7 +4,7 @@
      collisions. Bags are split by duration; Ctrl-C closes the current bag cleanly. A .bag.active
      left by a crash is recovered with `minicity reindex DIR` (rosbag reindex), never dropped. -->
 <launch>
-  <arg name="prefix" default="$(env HOME)/minicity_bags/session" doc="bag path prefix (a timestamp is appended)"/>
+  <arg name="prefix" default="$(env HOME)/minicity_bags/session" doc="absolute bag path prefix (a timestamp is appended; relative paths land in ROS_HOME)"/>
   <arg name="split_duration" default="5m" doc="start a new bag after this long (rosbag record --duration syntax)"/>
   <arg name="compression" default="--lz4" doc="--lz4, --bz2 or empty"/>
   <arg name="chunksize" default="64" doc="KB per chunk: smaller loses less on a crash (what is not yet written is lost)"/>

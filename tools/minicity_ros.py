@@ -188,7 +188,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
     (no warnings; estimates on /intersection/<label>/failure_estimates).
     ``progress``: optional callable(session) called about once per wall second while it runs.
     """
-    bag_prefix = Path(bag_prefix)
+    bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
     bag_prefix.parent.mkdir(parents=True, exist_ok=True)
     session = RosSession()
     try:
