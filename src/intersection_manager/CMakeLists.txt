@@ -9,4 +9,4 @@ catkin_install_python(PROGRAMS
   nodes/failure_detector
   nodes/reservation_manager
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
-install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY config models DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
