@@ -193,7 +193,8 @@ def shipped_model_files(models_dir=None) -> list[Path]:
     d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
     if not d.is_dir():
         return []
-    return sorted([*d.glob("*.safetensors"), *d.glob("*.json")])
+    baselines = [p for p in d.glob("*.json") if not p.name.endswith(".history.json")]   # not training logs
+    return sorted([*d.glob("*.safetensors"), *baselines])
 
 
 def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz: float | None = None,
