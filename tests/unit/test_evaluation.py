@@ -41,7 +41,8 @@ def test_evaluate_cli_writes_the_table(tmp_path, capsys):
     cli_evaluate.add_arguments(parser)
     args = parser.parse_args(["--data", str(data), "--models", str(ckpt), "speed-threshold", "fft-threshold",
                               "kalman", "--json", str(tmp_path / "t.json"), "--markdown", str(tmp_path / "t.md"),
-                              "--plots", str(tmp_path / "plots"), "--save-baselines", str(tmp_path / "bl")])
+                              "--plots", str(tmp_path / "plots"), "--save-baselines", str(tmp_path / "bl"),
+                              "--models-dir", str(tmp_path / "no-shipped-models")])   # fit the baselines here
     assert cli_evaluate.run(args) == 0
     table = json.loads((tmp_path / "t.json").read_text())
     assert list(table) == ["methods"]
