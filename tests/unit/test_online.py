@@ -256,3 +256,39 @@ def test_real_network_online_equals_offline_windows():
         np.testing.assert_allclose(est[vid].window, offline, atol=1e-9)
         assert est[vid].window_end_t == pytest.approx(seg[0][-1])
         assert est[vid].probability == pytest.approx(float(network.predict_proba(offline[None])[0]), abs=1e-6)
+
+
+class AlwaysUnsafe(StubDetector):
+    def predict_proba(self, X):
+        return np.ones(len(X))
+
+
+def test_standing_still_neither_raises_nor_clears_a_flag():
+    det = OnlineDetector(AlwaysUnsafe(), min_travel_m=0.5, hold_near_box_m=0.0)
+    for t in np.round(np.arange(0.0, 15.0, 0.05), 9):      # parked far from any intersection
+        det.push("parked", float(t), 50.0, 50.0, 0.0)
+        det.push("moving", float(t), 50.0 + 0.3 * float(t), 60.0, 0.0)
+        if abs(t * 2 - round(t * 2)) < 1e-9:
+            det._update_flags(det.tick(float(t)))
+    assert "moving" in det.flagged and "parked" not in det.flagged
+
+
+def test_near_the_box_a_flag_is_held_not_cleared(city):
+    class FallsNearBox(StubDetector):
+        def predict_proba(self, X):   # unsafe far out, "safe" once the window ends near the box
+            return np.where(np.hypot(X[:, -1, 0], X[:, -1, 1]) > 2.0, 0.9, 0.1)
+    det = OnlineDetector(FallsNearBox(), city_map=city, clear_after_ticks=1, hold_near_box_m=0.5)
+    approach = city.intersections["I0"].approaches[0]
+    lane = city.lanes[approach.lane_id]
+    held = 0
+    for k, t in enumerate(np.round(np.arange(0.0, 25.0, 0.05), 9)):
+        s = min(0.3 * float(t), lane.length - 0.05)
+        x, y, yaw = city.pose_at(lane.id, s)
+        det.push("car", float(t), x, y, yaw)
+        if abs(t * 2 - round(t * 2)) < 1e-9:
+            est = det.tick(float(t))
+            det._update_flags(est)
+            if est and city.near_intersection_many(np.array([[x, y]]), 0.5)[0]:
+                assert est[0].probability < 0.5 and "car" in det.flagged   # held despite the estimate
+                held += 1
+    assert held >= 3 and "car" in det.flagged

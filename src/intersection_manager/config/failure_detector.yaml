@@ -23,10 +23,12 @@ forget_s: 30.0
 # Hysteresis: a flagged vehicle is cleared only after its probability has been below Z_bar for
 # this many consecutive ticks [ticks]. Default 4 (2 s at 2 Hz).
 clear_after_ticks: 4
-# A flagged vehicle within this distance of the intersection box keeps its flag whatever the
-# estimates say: the models never saw windows there (removed from training, as in the paper) [m].
-# Default 0.5; 0 disables the hold.
+# Within this distance of the intersection box estimates neither raise nor clear a flag: the models
+# never saw windows there (removed from training, as in the paper) [m]. Default 0.5; 0 disables it.
 hold_near_box_m: 0.5
+# A window whose car travelled less than this (standing at a line or in a queue) neither raises
+# nor clears a flag: standing still shows no driving behaviour to judge [m]. Default 0.5; 0 disables it.
+min_travel_m: 0.5
 # A flagged vehicle without an estimate (mocap lost, buffer refilling after a dropout) stays
 # flagged for this many ticks [ticks]. Default 20 (10 s at 2 Hz, the time to refill L = 20 poses).
 absent_hold_ticks: 20

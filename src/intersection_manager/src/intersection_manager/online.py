@@ -39,6 +39,7 @@ class OnlineDetectorParams:
     forget_s: float = 30.0
     clear_after_ticks: int = 4
     hold_near_box_m: float = 0.5
+    min_travel_m: float = 0.5
     absent_hold_ticks: int = 20
     intersection_id: str | None = "I0"
     map_name: str = "minicity"
@@ -138,7 +139,8 @@ class OnlineDetector:
     def __init__(self, detector, L: int | None = None, rate_hz: float | None = None,
                  max_gap_s: float = 0.5, threshold: float | None = None, *, stale_s: float = 1.0,
                  forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
-                 clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5):
+                 clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
+                 min_travel_m: float = 0.5):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -157,7 +159,7 @@ class OnlineDetector:
             rate_hz=float(rate_hz), max_gap_s=float(max_gap_s), stale_s=float(stale_s),
             forget_s=float(forget_s), clear_after_ticks=int(clear_after_ticks),
             absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id,
-            hold_near_box_m=float(hold_near_box_m))
+            hold_near_box_m=float(hold_near_box_m), min_travel_m=float(min_travel_m))
         self.params.validate()
         PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
         self.detector = detector
@@ -175,7 +177,8 @@ class OnlineDetector:
         return cls(detector, params.L, params.rate_hz, params.max_gap_s, params.threshold,
                    stale_s=params.stale_s, forget_s=params.forget_s, city_map=city_map,
                    intersection_id=params.intersection_id, clear_after_ticks=params.clear_after_ticks,
-                   absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m)
+                   absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m,
+                   min_travel_m=params.min_travel_m)
 
     # ---- input -------------------------------------------------------------------------------
     def push(self, vehicle_id: str, t, x, y, theta) -> bool:
@@ -231,18 +234,31 @@ class OnlineDetector:
         for e in estimates:
             seen.add(e.vehicle_id)
             flag = self._flags.get(e.vehicle_id)
+            if self._frozen(e):
+                if flag is not None:            # keep the flag, neither raised nor cleared here
+                    flag.probability, flag.absent = e.probability, 0
+                continue
             if e.probability >= self.threshold:
                 self._flags[e.vehicle_id] = _Flag(e.probability)
             elif flag is not None:
                 flag.probability, flag.absent = e.probability, 0
-                if not self._near_box(e.vehicle_id):
-                    flag.below += 1
+                flag.below += 1
                 if flag.below >= self.params.clear_after_ticks:
                     del self._flags[e.vehicle_id]
         for vid in [v for v in self._flags if v not in seen]:
             self._flags[vid].absent += 1
             if self._flags[vid].absent > self.params.absent_hold_ticks:
                 del self._flags[vid]
+
+    def _frozen(self, estimate) -> bool:
+        """Estimates the models were never trained on neither raise nor clear a flag: windows near
+        or inside the intersection box (removed from training, as in the paper) and windows of a
+        car standing still (waiting at a line or in a queue shows no driving behaviour)."""
+        if estimate.window is not None and self.params.min_travel_m > 0:
+            w = np.asarray(estimate.window)
+            if np.hypot(*np.diff(w[:, :2], axis=0).T).sum() < self.params.min_travel_m:
+                return True
+        return self._near_box(estimate.vehicle_id)
 
     def _near_box(self, vehicle_id: str) -> bool:
         """Near or inside the intersection box the models were not trained (the paper removes those
