@@ -281,7 +281,7 @@ def test_near_the_box_a_flag_is_held_not_cleared(city):
     approach = city.intersections["I0"].approaches[0]
     lane = city.lanes[approach.lane_id]
     held = 0
-    for k, t in enumerate(np.round(np.arange(0.0, 25.0, 0.05), 9)):
+    for k, t in enumerate(np.round(np.arange(0.0, 45.0, 0.05), 9)):
         s = min(0.3 * float(t), lane.length - 0.05)
         x, y, yaw = city.pose_at(lane.id, s)
         det.push("car", float(t), x, y, yaw)
