@@ -276,7 +276,7 @@ def test_standing_still_neither_raises_nor_clears_a_flag():
 def test_near_the_box_a_flag_is_held_not_cleared(city):
     class FallsNearBox(StubDetector):
         def predict_proba(self, X):   # unsafe far out, "safe" once the window ends near the box
-            return np.where(np.hypot(X[:, -1, 0], X[:, -1, 1]) > 2.0, 0.9, 0.1)
+            return np.where(np.hypot(X[:, -1, 0], X[:, -1, 1]) > 1.5, 0.9, 0.1)
     det = OnlineDetector(FallsNearBox(), city_map=city, clear_after_ticks=1, hold_near_box_m=0.5)
     approach = city.intersections["I0"].approaches[0]
     lane = city.lanes[approach.lane_id]
