@@ -288,7 +288,8 @@ def test_near_the_box_a_flag_is_held_not_cleared(city):
         if abs(t * 2 - round(t * 2)) < 1e-9:
             est = det.tick(float(t))
             det._update_flags(est)
-            if est and city.near_intersection_many(np.array([[x, y]]), 0.5)[0]:
-                assert est[0].probability < 0.5 and "car" in det.flagged   # held despite the estimate
+            if est and est[0].probability < 0.5:
+                assert city.near_intersection_many(np.array([[x, y]]), 0.5)[0]
+                assert "car" in det.flagged          # held despite the "safe" estimate near the box
                 held += 1
     assert held >= 3 and "car" in det.flagged
