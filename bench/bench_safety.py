@@ -19,7 +19,7 @@ def bench() -> list:
     from intersection_manager.cli_safety_eval import safety_eval
 
     runs = int(os.environ.get("BENCH_SAFETY_RUNS", "20"))
-    detector = os.environ.get("BENCH_SAFETY_DETECTOR", "lstm")
+    detector = os.environ.get("BENCH_SAFETY_DETECTOR", "cfc")
     workers = int(os.environ.get("BENCH_SAFETY_WORKERS", "0")) or None
     try:
         report = safety_eval(runs, MODES, detector, seed=0, workers=workers)

@@ -2,8 +2,9 @@
 # Units: s, Hz, m (REP-103).
 
 # Detector: a shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, or a fitted baseline
-# such as speed-threshold) or a path to a .safetensors checkpoint / baseline .json. Default lstm.
-model: lstm
+# such as speed-threshold) or a path to a .safetensors checkpoint / baseline .json. Default cfc (the best
+# FailureNet of the validation table, README).
+model: cfc
 # Detection threshold Z_bar on the model's probability; a vehicle with probability >= Z_bar is
 # flagged unsafe [-]. Default 0.5.
 threshold: 0.5

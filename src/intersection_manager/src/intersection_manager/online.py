@@ -29,7 +29,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "failure_detec
 class OnlineDetectorParams:
     """Parameters of the online detector (documented in config/failure_detector.yaml)."""
 
-    model: str = "lstm"
+    model: str = "cfc"
     threshold: float = 0.5
     L: int = 20
     rate_hz: float = 2.0
