@@ -24,8 +24,9 @@ test-integration: setup
 lint: setup  ## catkin_lint -W2 of the workspace: errors fail
 	@$(ENV) && PATH=/usr/bin:$$PATH catkin_lint -W2 --quiet --strict --ignore description_boilerplate src
 
-bench: setup  ## run bench/bench_*.py and write bench/RESULTS.md
-	@$(ENV) && python bench/run_all.py --out bench/RESULTS.md
+bench: setup  ## run bench/bench_*.py and write bench/RESULTS.md (training on data/table2/dataset when present)
+	@$(ENV) && if [ -d data/table2/dataset ]; then export MINICITY_BENCH_DATA=data/table2/dataset; fi && \
+	  python bench/run_all.py --out bench/RESULTS.md
 
 table2: setup  ## regenerate data, train every network, write the validation table (data/table2/)
 	@$(ENV) && scripts/table2.sh data/table2

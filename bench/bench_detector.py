@@ -40,7 +40,13 @@ def _detectors() -> list:
     rng = np.random.default_rng(0)
     pre = Preprocessor("sequence", L, RATE).fit(rng.normal(size=(256, L, 3)))
     out = []
+    from intersection_manager.checkpoint import load_detector
     for kind in ("lstm", "cfc"):
+        try:   # the shipped model with its real preprocessing (lane frame on the HD map)
+            out.append(load_detector(kind))
+            continue
+        except (OSError, ValueError):
+            pass
         torch.manual_seed(0)
         try:
             out.append(NetworkDetector(build_model(kind, L), pre, kind))

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from intersection_manager.checkpoint import NetworkDetector
+from intersection_manager.checkpoint import NetworkDetector, load_detector
 from intersection_manager.models import MODEL_KINDS, FEATURIZER_OF, build_model
 from intersection_manager.preprocessing import Preprocessor
 from intersection_manager.synthetic import make_synthetic_dataset
@@ -53,9 +53,12 @@ def bench() -> list[dict]:
         X_test, _, _ = load_split(data, "test")
         pool = X_test if len(X_test) >= max(BATCHES) else np.resize(X_test, (max(BATCHES), L, 3))
         for kind in MODEL_KINDS:
-            pre = Preprocessor(FEATURIZER_OF[kind], L, rate_hz).fit(X_train)
-            torch.manual_seed(0)
-            det = NetworkDetector(build_model(kind, L), pre, kind)
+            try:   # the shipped model, with its real preprocessing (lane frame on the HD map)
+                det = load_detector(kind)
+            except (OSError, ValueError):
+                pre = Preprocessor(FEATURIZER_OF[kind], L, rate_hz).fit(X_train)
+                torch.manual_seed(0)
+                det = NetworkDetector(build_model(kind, L), pre, kind)
             for b in BATCHES:
                 rows.append({"benchmark": f"models/{kind}", "metric": f"inference batch {b}",
                              "value": round(_inference_ms(det, pool[:b], 20 if b < 256 else 10), 3),

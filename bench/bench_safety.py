@@ -2,7 +2,7 @@
 
 Runs ``minicity safety-eval`` (intersection_manager.cli_safety_eval) in the headless batch SIL:
 ``BENCH_SAFETY_RUNS`` paired sessions per mode (default 20) for the modes periodic, lane_shift,
-speeding, manual, with the detector ``BENCH_SAFETY_DETECTOR`` (default: the shipped ``lstm``) and
+speeding, manual, with the detector ``BENCH_SAFETY_DETECTOR`` (default: the shipped ``cfc``) and
 ``BENCH_SAFETY_WORKERS`` processes (default: all cores). A session is ~25-30 s of sim time, about
 1 s of CPU, so the default is ~160 sessions, ~3-4 min on 2 cores.
 Target (issue 9): warnings cut intersection collisions caused by failing cars by >= 90%.
