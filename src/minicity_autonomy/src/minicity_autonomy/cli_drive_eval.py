@@ -23,8 +23,15 @@ def add_arguments(parser):
     parser.add_argument("--map", default="minicity")
     parser.add_argument("--no-camera", action="store_true",
                         help="skip camera rendering and lane detection (the planner uses the HD map only)")
+    parser.add_argument("--intersection", default=None, metavar="MODEL",
+                        help="also run the intersection computer (reservations, warnings) with this detector")
     parser.add_argument("--out", default=None, help="directory for the bag and results (default: a temp dir)")
     parser.add_argument("--json", default=None, help="write the results as json here")
+
+
+def read_bag_topics(bag) -> set:
+    from intersection_manager.bagio import read_bag
+    return set(read_bag(bag, pose_topics=[]).topics)
 
 
 def evaluate_bag(bag, city_map, names) -> dict:
@@ -62,15 +69,25 @@ def run(args) -> int:
     modes = (modes + [modes[-1]] * args.cars)[:args.cars]
     cars = [(f"car{i + 1}", m) for i, m in enumerate(modes)]
     out = Path(args.out or tempfile.mkdtemp(prefix="minicity-drive-"))
+    intersection = None
+    if args.intersection:
+        intersection = {"model": args.intersection, "vehicles": "[" + ",".join(n for n, _ in cars) + "]"}
     bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=args.rtf, seed=args.seed,
-                           map_name=args.map, camera=not args.no_camera)
+                           map_name=args.map, camera=not args.no_camera, intersection=intersection)
     result = evaluate_bag(bags[0], load_map(args.map), [n for n, _ in cars])
-    result.update(bag=str(bags[0]), minutes=args.minutes, modes=dict(cars))
+    result.update(bag=str(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
+    if args.intersection:
+        from intersection_manager.bagio import read_messages
+        releases = list(read_messages(bags[0], "/intersection/release")) if "/intersection/release" in \
+            read_bag_topics(bags[0]) else []
+        result["reservations_released"] = len(releases)
     for name, m in result["cars"].items():
         print(f"{name} ({dict(cars)[name]}): {m['passages']} passages {dict(Counter(m['turns']))}, "
               f"|d| p50 {100 * m['lateral_offset_p50_m']:.1f} cm p99 {100 * m['lateral_offset_p99_m']:.1f} cm, "
               f"mean speed {m['mean_speed']:.3f} m/s, road departures {m['road_departures']}")
     print(f"car-car collisions: {len(result['collisions'])}; bag: {bags[0]}")
+    if args.intersection:
+        print(f"reservations released after crossing: {result['reservations_released']}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0
