@@ -60,7 +60,7 @@ def bench():
             t = t0 + 0.01 * k
             stamp = rospy.Time.from_sec(t)
             wall = time.perf_counter()
-            pubs["fast"].publish(pose_stamped(stamp, -3.0 + 0.005 * k, -4.2, 0.0))
+            pubs["fast"].publish(pose_stamped(stamp, -3.0 + 0.005 * k, -2.0, 0.0))
             pubs["waiting"].publish(pose_stamped(stamp, *waiting))
             published[round(t, 6)] = wall
             k += 1

@@ -220,7 +220,8 @@ def test_warned_car_leaving_the_zone_gets_cleared_and_absent_flag_is_held(city):
 
 
 def test_default_positions_are_the_latest_mocap_poses(city):
-    det = OnlineDetector(StubDetector(), L, RATE, city_map=city, intersection_id="I0")
+    # threat_distance_m=0: warn whatever the flagged car's distance ("bad" drives far away at y=100)
+    det = OnlineDetector(StubDetector(), L, RATE, city_map=city, intersection_id="I0", threat_distance_m=0.0)
     inside, _ = positions_on(city)
     est = run(det, 0.5, 10.0, {"bad": 100.0})[10.0]
     det.push("waiting", 10.2, inside[0], inside[1], 0.0)
@@ -293,3 +294,17 @@ def test_near_the_box_a_flag_is_held_not_cleared(city):
                 assert "car" in det.flagged          # held despite the "safe" estimate near the box
                 held += 1
     assert held >= 3 and "car" in det.flagged
+
+
+def test_warnings_only_while_the_flagged_car_is_near_the_intersection(city):
+    det = OnlineDetector(StubDetector(), city_map=city, threat_distance_m=3.0)
+    lane = city.lanes[city.intersections["I0"].approaches[0].lane_id]
+    waiting = city.pose_at(lane.id, lane.length - 0.5)
+    det._flags["failing"] = __import__("intersection_manager.online", fromlist=["_Flag"])._Flag(0.9)
+    far = {"failing": (40.0, 40.0, 0.0), "waiting": waiting}
+    other = city.lanes[city.intersections["I0"].approaches[1].lane_id]
+    near = {"failing": city.pose_at(other.id, other.length - 1.0), "waiting": waiting}
+    assert det.warnings([], far) == {}
+    w = det.warnings([], near)
+    assert w["waiting"].active and w["waiting"].flagged == ("failing",)
+    assert det.warnings([], far)["waiting"].active is False           # cleared when the threat drives away

@@ -30,6 +30,9 @@ hold_near_box_m: 0.5
 # A window whose car travelled less than this (standing at a line or in a queue) neither raises
 # nor clears a flag: standing still shows no driving behaviour to judge [m]. Default 0.5; 0 disables it.
 min_travel_m: 0.5
+# Warnings are sent while a flagged vehicle is within this distance of the intersection box (it can
+# reach the box soon); a failing car far away does not hold cross traffic [m]. Default 3.0; 0 = anywhere.
+threat_distance_m: 3.0
 # A flagged vehicle without an estimate (mocap lost, buffer refilling after a dropout) stays
 # flagged for this many ticks [ticks]. Default 20 (10 s at 2 Hz, the time to refill L = 20 poses).
 absent_hold_ticks: 20

@@ -40,6 +40,7 @@ class OnlineDetectorParams:
     clear_after_ticks: int = 4
     hold_near_box_m: float = 0.5
     min_travel_m: float = 0.5
+    threat_distance_m: float = 3.0
     absent_hold_ticks: int = 20
     intersection_id: str | None = "I0"
     map_name: str = "minicity"
@@ -140,7 +141,7 @@ class OnlineDetector:
                  max_gap_s: float = 0.5, threshold: float | None = None, *, stale_s: float = 1.0,
                  forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
                  clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
-                 min_travel_m: float = 0.5):
+                 min_travel_m: float = 0.5, threat_distance_m: float = 3.0):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -159,7 +160,8 @@ class OnlineDetector:
             rate_hz=float(rate_hz), max_gap_s=float(max_gap_s), stale_s=float(stale_s),
             forget_s=float(forget_s), clear_after_ticks=int(clear_after_ticks),
             absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id,
-            hold_near_box_m=float(hold_near_box_m), min_travel_m=float(min_travel_m))
+            hold_near_box_m=float(hold_near_box_m), min_travel_m=float(min_travel_m),
+            threat_distance_m=float(threat_distance_m))
         self.params.validate()
         PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
         self.detector = detector
@@ -178,7 +180,7 @@ class OnlineDetector:
                    stale_s=params.stale_s, forget_s=params.forget_s, city_map=city_map,
                    intersection_id=params.intersection_id, clear_after_ticks=params.clear_after_ticks,
                    absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m,
-                   min_travel_m=params.min_travel_m)
+                   min_travel_m=params.min_travel_m, threat_distance_m=params.threat_distance_m)
 
     # ---- input -------------------------------------------------------------------------------
     def push(self, vehicle_id: str, t, x, y, theta) -> bool:
@@ -250,6 +252,23 @@ class OnlineDetector:
             if self._flags[vid].absent > self.params.absent_hold_ticks:
                 del self._flags[vid]
 
+    def _threats(self, flagged: dict, positions: dict) -> set:
+        """Flagged vehicles close enough to the intersection to endanger cross traffic: within
+        ``threat_distance_m`` of the box (0 = everywhere). A failing car driving far away does not
+        hold every approaching car at the stop line."""
+        if self.params.threat_distance_m <= 0 or self.city_map is None:
+            return set(flagged)
+        out = set()
+        for vid in flagged:
+            pos = positions.get(vid)
+            if pos is None:
+                out.add(vid)                        # position unknown: treat as a threat
+                continue
+            xy = np.array([[float(pos[0]), float(pos[1])]])
+            if np.all(np.isfinite(xy)) and self.city_map.near_intersection_many(xy, self.params.threat_distance_m)[0]:
+                out.add(vid)
+        return out
+
     def _frozen(self, estimate) -> bool:
         """Estimates the models were never trained on neither raise nor clear a flag: windows near
         or inside the intersection box (removed from training, as in the paper) and windows of a
@@ -292,9 +311,10 @@ class OnlineDetector:
         if positions is None:
             positions = self.latest_poses()
         flagged = self.flagged
+        threats = self._threats(flagged, positions)
         out = {}
         for vid, pos in positions.items():
-            others = [(f, p) for f, p in flagged.items() if f != vid]
+            others = [(f, p) for f, p in flagged.items() if f != vid and f in threats]
             if not others:
                 continue
             x, y = float(pos[0]), float(pos[1])
