@@ -79,7 +79,7 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
     for k in range(1400):   # 14 s at 100 Hz
         t = t0 + 0.01 * k
         stamp = rospy.Time.from_sec(t)
-        pubs["fast"].publish(pose_stamped(stamp, -3.0 + 0.5 * 0.01 * k, -2.0, 0.0))
+        pubs["fast"].publish(pose_stamped(stamp, -3.5 + 0.5 * 0.01 * k, -2.0, 0.0))
         pubs["waiting"].publish(pose_stamped(stamp, *waiting))
         y = far[1] if k != 700 else float("nan")                  # one NaN pose: dropped, not fatal
         pubs["far"].publish(pose_stamped(stamp, far[0], y, far[2]))
