@@ -128,11 +128,19 @@ class RosSession:
             self.procs.remove(proc)
 
     def crash(self, proc: subprocess.Popen) -> None:
-        """SIGKILL a process group, as a crash or power loss would, and forget it."""
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+        """SIGKILL a process and every process it started (roslaunch puts each node in a session of
+        its own, so the process group alone is not enough), as a crash or power loss would."""
+        victims, todo = [], [proc.pid]
+        while todo:
+            pid = todo.pop()
+            victims.append(pid)
+            out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+            todo += [int(c) for c in out.stdout.split()]
+        for pid in reversed(victims):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         proc.wait(10)
         if proc in self.procs:
             self.procs.remove(proc)
@@ -178,7 +186,7 @@ class TopicProbe:
 
 
 def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="minicity", camera=True,
-                    intersection=None, extra_detectors=(), timeout_s=None, progress=None) -> list:
+                    intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15) -> list:
     """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
@@ -209,7 +217,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
             session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
         sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",
                              map=map_name, use_sim_time="true", real_time_factor=rtf, seed=seed,
-                             duration=duration_s, camera=str(bool(camera)).lower())
+                             duration=duration_s, camera=str(bool(camera)).lower(), camera_rate=camera_rate)
         deadline = time.monotonic() + (timeout_s or 60 + 3 * duration_s / max(rtf, 0.1))
         while sil.poll() is None:
             if time.monotonic() > deadline:

@@ -75,7 +75,7 @@ def test_rosbag_play_matches_offline_evaluation(recorded_session, ros, rospy_nod
     # the bag also holds the live session's /intersection/failure_estimates: only the mocap is replayed
     mocap = [f"/vrpn_client_node/{car}/pose" for car, _ in CARS]
     t0 = time.monotonic()
-    play = ros.run(["rosbag", "play", "--clock", "-q", "-r", "2", "--wait-for-subscribers", str(bag),
+    play = ros.run(["rosbag", "play", "--clock", "-q", "-r", "1", "--wait-for-subscribers", str(bag),
                     "--topics", *mocap], timeout=60 + SESSION_S)
     assert play.returncode == 0, play.stdout + play.stderr
     replay_wall_s = time.monotonic() - t0
