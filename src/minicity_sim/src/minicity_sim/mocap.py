@@ -6,7 +6,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from .params import load_params_yaml
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 
@@ -48,22 +49,7 @@ class MocapParams:
 
     @classmethod
     def from_yaml(cls, path=None) -> "MocapParams":
-        path = Path(path) if path is not None else CONFIG_DIR / "mocap.yaml"
-        if not path.is_file():
-            raise FileNotFoundError(f"mocap params file not found: {path}")
-        with open(path) as f:
-            doc = yaml.safe_load(f) or {}
-        if not isinstance(doc, dict):
-            raise ValueError(f"{path}: expected a mapping")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(doc) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown key(s) {unknown}; known: {sorted(known)}")
-        p = cls.__new__(cls)
-        for f in fields(cls):
-            setattr(p, f.name, doc.get(f.name, f.default))
-        p.validate(str(path))
-        return p
+        return load_params_yaml(cls, path if path is not None else CONFIG_DIR / "mocap.yaml", "mocap params")
 
     def topic(self, car: str) -> str:
         return self.topic_template.format(car=car)

@@ -12,7 +12,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from .params import load_params_yaml
 
 log = logging.getLogger(__name__)
 
@@ -67,22 +68,7 @@ class VehicleParams:
     @classmethod
     def from_yaml(cls, path=None) -> "VehicleParams":
         """Load params from a yaml (default config/vehicle.yaml); unknown keys are errors."""
-        path = Path(path) if path is not None else CONFIG_DIR / "vehicle.yaml"
-        if not path.is_file():
-            raise FileNotFoundError(f"vehicle params file not found: {path}")
-        with open(path) as f:
-            doc = yaml.safe_load(f) or {}
-        if not isinstance(doc, dict):
-            raise ValueError(f"{path}: expected a mapping")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(doc) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown key(s) {unknown}; known: {sorted(known)}")
-        p = cls.__new__(cls)
-        for f in fields(cls):
-            setattr(p, f.name, doc.get(f.name, f.default))
-        p.validate(str(path))
-        return p
+        return load_params_yaml(cls, path if path is not None else CONFIG_DIR / "vehicle.yaml", "vehicle params")
 
 
 def load_vehicle_params(path=None) -> VehicleParams:
