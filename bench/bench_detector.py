@@ -4,7 +4,7 @@ push cost, and reservation request time.
 The detector is FailureNet-LSTM (and FailureNet-CfC if ncps is installed) from
 intersection_manager.models with untrained weights (timing does not depend on the weights), or
 a stub if torch/models are not importable. A tick = gather every vehicle's window, one batched
-predict_proba, build the estimates. Run: PYTHONPATH=... python bench/bench_detector.py
+predict_proba, build the estimates; each timed tick follows 0.5 s of new poses, as deployed. Run: PYTHONPATH=... python bench/bench_detector.py
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from intersection_manager.online import OnlineDetector
+from minicity_sim.map import load_map
 
 L, RATE = 20, 2.0
 VEHICLES = (1, 10, 100, 200)
@@ -55,24 +56,42 @@ def _detectors() -> list:
     return out
 
 
+_CITY = load_map("minicity")
+_ROADS = sorted(lid for lid, lane in _CITY.lanes.items() if lane.kind == "road")
+
+
+def _pose(i: int, t: float) -> tuple:
+    """Vehicle i at 0.3 m/s along a road lane of the map, weaving +-3 cm (so the lane-frame
+    features are those of real driving, not of poses far off every lane)."""
+    lane = _CITY.lanes[_ROADS[i % len(_ROADS)]]
+    s = (0.3 * t + 0.53 * i) % lane.length
+    return _CITY.pose_at(lane.id, s, 0.03 * np.sin(0.8 * t + i))
+
+
 def _filled(detector, n: int) -> tuple[OnlineDetector, float]:
     """An OnlineDetector with n vehicles that all have full windows; returns it and the time."""
     det = OnlineDetector(detector, L, RATE, max_gap_s=0.5)
     t = np.round(np.arange(0.05, 10.5 + 1e-9, 0.05), 6)
     for i in range(n):
-        phase = 0.1 * i
         for tk in t:
-            det.push(f"car{i}", float(tk), 0.3 * tk + phase, 0.05 * np.sin(tk + phase), 0.1 * phase)
+            det.push(f"car{i}", float(tk), *_pose(i, float(tk)))
     return det, float(t[-1])
 
 
 def _tick_times_ms(det: OnlineDetector, t: float, n: int) -> np.ndarray:
+    """Tick times as deployed: between two ticks every vehicle gets 0.5 s of new 20 Hz poses
+    (one new 2 Hz sample), pushed outside the timed region."""
     assert len(det.tick(t)) == n   # warm-up call, and check everyone is ready
     times = np.empty(TICK_REPEATS)
     for k in range(TICK_REPEATS):
+        for tk in np.round(t + np.arange(1, 11) * 0.05, 6):
+            for i in range(n):
+                det.push(f"car{i}", float(tk), *_pose(i, float(tk)))
+        t = float(np.round(t + 0.5, 6))
         t0 = time.perf_counter()
-        det.tick(t)
+        estimates = det.tick(t)
         times[k] = time.perf_counter() - t0
+        assert len(estimates) == n
     return 1000 * times
 
 

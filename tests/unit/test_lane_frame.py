@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from intersection_manager.lane_frame import LaneFrame
+from intersection_manager.lane_frame import LaneFrame, ProjectionMemo
 from intersection_manager.preprocessing import Preprocessor, to_lane_frame
 from minicity_sim.map import load_map
 
@@ -52,3 +52,48 @@ def test_preprocessor_round_trip_keeps_the_map(city):
     again = Preprocessor.from_dict(pre.to_dict())
     assert again.map_name == "minicity" and again.anchor == "lane"
     np.testing.assert_array_equal(pre.transform(X), again.transform(X))
+
+
+def _poses(rng, n):
+    city = load_map("minicity")
+    lane = city.lanes[sorted(city.lanes)[0]]
+    k = rng.integers(0, len(lane.centerline), n)
+    xy = np.asarray(lane.centerline)[k] + rng.normal(0, 0.03, (n, 2))
+    return np.column_stack([xy, np.asarray(lane.headings)[k] + rng.normal(0, 0.1, n)])
+
+
+def test_memoized_projection_equals_direct_and_reuses_poses():
+    frame = LaneFrame(load_map("minicity"))
+    poses = _poses(np.random.default_rng(1), 500)
+    direct = frame._project(poses[:, :2], poses[:, 2])
+    d, err = frame.project(poses[:, :2], poses[:, 2])
+    assert frame.memo.misses == 500 and frame.memo.hits == 0
+    # the same poses again, shuffled and mixed with new ones: old ones are hits, values identical
+    more = _poses(np.random.default_rng(2), 100)
+    mixed = np.concatenate([poses[::-1], more])
+    d2, err2 = frame.project(mixed[:, :2], mixed[:, 2])
+    assert frame.memo.hits == 500 and frame.memo.misses == 600
+    np.testing.assert_array_equal(d2[:500], d[::-1])
+    np.testing.assert_array_equal(err2[:500], err[::-1])
+    np.testing.assert_array_equal(np.column_stack([d, err]), np.column_stack(direct))
+    d_more, err_more = frame._project(more[:, :2], more[:, 2])
+    np.testing.assert_array_equal(d2[500:], d_more)
+
+
+def test_memo_is_exact_under_hash_collisions_and_bounded():
+    calls = []
+
+    def fn(p):
+        calls.append(len(p))
+        return p[:, :2].sum(axis=1, keepdims=True)
+
+    memo = ProjectionMemo(fn, 1, capacity=64)
+    memo._hash = lambda poses: np.zeros(len(poses), np.uint64)     # every pose collides
+    poses = np.random.default_rng(0).normal(size=(10, 3))
+    np.testing.assert_array_equal(memo(poses)[:, 0], poses[:, :2].sum(axis=1))
+    np.testing.assert_array_equal(memo(poses[::-1])[:, 0], poses[::-1, :2].sum(axis=1))
+    bounded = ProjectionMemo(fn, 1, capacity=64)
+    for k in range(10):
+        chunk = np.random.default_rng(k + 10).normal(size=(50, 3))
+        np.testing.assert_array_equal(bounded(chunk)[:, 0], chunk[:, :2].sum(axis=1))
+        assert len(bounded._keys) <= 64

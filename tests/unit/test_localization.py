@@ -28,3 +28,13 @@ def test_stale_or_bad_pose_means_no_localization():
     assert loc.rejected == 2
     assert loc.pose(1.4) is not None
     assert loc.pose(1.6) is None                        # older than the timeout: stop, don't drive blind
+
+
+def test_pose_at_looks_up_the_recent_past_only():
+    loc = MocapLocalization(body_offset_x=0.0, timeout=0.5, history_s=1.0)
+    for k in range(300):                        # 3 s at 100 Hz along x at 0.3 m/s
+        loc.update(k * 0.01, 0.3 * k * 0.01, 0.0, 0.0)
+    assert loc.pose_at(2.5)[0] == pytest.approx(0.75, abs=1e-9)
+    assert loc.pose_at(2.505)[0] == pytest.approx(0.75, abs=1e-9)      # the latest pose not newer
+    assert loc.pose_at(1.0) is None                                    # older than history_s
+    assert loc.pose_at(3.6) is None                                    # newer than timeout after the last

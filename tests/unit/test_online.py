@@ -308,3 +308,27 @@ def test_warnings_only_while_the_flagged_car_is_near_the_intersection(city):
     w = det.warnings([], near)
     assert w["waiting"].active and w["waiting"].flagged == ("failing",)
     assert det.warnings([], far)["waiting"].active is False           # cleared when the threat drives away
+
+
+def test_a_flag_expires_after_standing_still_for_a_while():
+    class UnsafeWhileMoving(StubDetector):
+        def predict_proba(self, X):
+            return np.where(np.hypot(*(X[:, -1, :2] - X[:, 0, :2]).T) > 0.5, 0.9, 0.1)
+
+    def run(standing_clear_ticks):
+        det = OnlineDetector(UnsafeWhileMoving(), min_travel_m=0.5, hold_near_box_m=0.0,
+                             standing_clear_ticks=standing_clear_ticks)
+        history = []
+        for t in np.round(np.arange(0.0, 60.0, 0.05), 9):   # drives 15 s, then waits (e.g. at a line)
+            det.push("car", float(t), 50.0 + 0.3 * min(float(t), 15.0), 60.0, 0.0)
+            if abs(t * 2 - round(t * 2)) < 1e-9:
+                det._update_flags(det.tick(float(t)))
+                history.append((float(t), "car" in det.flagged))
+        return history
+
+    expiring = run(20)
+    assert any(f for t, f in expiring if t <= 15.0)            # flagged while driving
+    cleared_at = min(t for t, f in expiring if t > 15.0 and not f)
+    # standing windows start ~8 s after stopping (< 0.5 m in 10 s), then 20 ticks = 10 s
+    assert 30.0 <= cleared_at <= 36.0
+    assert all(f for t, f in run(0) if t > 15.0)               # 0: held for ever

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from minicity_autonomy.planner import (CAR_AHEAD, LOCALIZATION, STOP_LINE, Planner, PlannerParams,
+from minicity_autonomy.planner import (CAR_AHEAD, LOCALIZATION, PERCEPTION, STOP_LINE, Planner, PlannerParams,
                                        centerline_from_lines, extract_lines, load_planner_params, map_lane_lines,
                                        project_on_polyline)
 from minicity_sim.map import load_map
@@ -153,6 +153,21 @@ def test_slows_and_stops_behind_car_ahead(city):
     assert beside.desired_speed == pytest.approx(free.desired_speed)
     blind = Planner(city, PlannerParams(collision_avoidance=False), np.random.default_rng(0))
     assert blind.plan(0.0, pose, perceived_cars=[(0.8, 0.0, 0.0)]).desired_speed > 0.2
+
+
+def test_stale_or_missing_perception_stops_a_careful_car(city):
+    pose = _place(city, "west_to_south", 4.0)
+    planner = Planner(city, PlannerParams(perception_timeout=0.5), np.random.default_rng(0))
+    assert planner.plan(1.0, pose, perceived_cars=[], perception_stamp=0.8).desired_speed > 0.2
+    stale = planner.plan(1.0, pose, perceived_cars=[], perception_stamp=0.3)     # 0.7 s old
+    assert stale.desired_speed == 0.0 and stale.stop_reason == PERCEPTION
+    never = planner.plan(1.0, pose, perceived_cars=[], perception_stamp=-math.inf)
+    assert never.desired_speed == 0.0 and never.stop_reason == PERCEPTION
+    # a failing car without collision avoidance does not look; timeout 0 turns the check off
+    blind = Planner(city, PlannerParams(collision_avoidance=False), np.random.default_rng(0))
+    assert blind.plan(1.0, pose, perceived_cars=[], perception_stamp=-math.inf).desired_speed > 0.2
+    unchecked = Planner(city, PlannerParams(perception_timeout=0.0), np.random.default_rng(0))
+    assert unchecked.plan(1.0, pose, perceived_cars=[], perception_stamp=-math.inf).desired_speed > 0.2
 
 
 def test_speeding_desired_speed_and_turn_slowdown(city):

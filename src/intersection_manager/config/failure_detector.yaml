@@ -36,6 +36,10 @@ threat_distance_m: 3.0
 # A flagged vehicle without an estimate (mocap lost, buffer refilling after a dropout) stays
 # flagged for this many ticks [ticks]. Default 20 (10 s at 2 Hz, the time to refill L = 20 poses).
 absent_hold_ticks: 20
+# A flag held through standing windows (see min_travel_m) is cleared after this many consecutive
+# standing ticks: a car that is not moving endangers nobody, and a flagged car gets no reservation,
+# so a false flag on a waiting car would hold it for ever [ticks]. Default 20 (10 s at 2 Hz); 0 = never.
+standing_clear_ticks: 20
 # Intersection whose entrance zones define who gets warnings (map intersection id; null = any). Default I0.
 intersection_id: I0
 # Map name given to minicity_sim.map.load_map. Default minicity.

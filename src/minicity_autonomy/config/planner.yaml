@@ -34,5 +34,6 @@ car_length: 0.5             # m, bumper-to-bumper length used for gaps
 corridor_half_width: 0.25    # m, a car within this lateral distance of our path is "ahead"
 min_gap: 0.35                # m, standstill gap to the car ahead
 time_gap: 1.0                # s, gap grows with speed
+perception_timeout: 0.5      # s, an older perceived_cars report (or none yet) makes the car stop (default 0.5; 0 = no check)
 # localization
 localization_timeout: 0.5    # s, an older pose makes the planner stop

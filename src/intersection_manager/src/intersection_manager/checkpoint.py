@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -173,6 +174,30 @@ class NetworkDetector:
         self.L = preprocessor.L
         self.rate_hz = preprocessor.rate_hz
         self.n_params = count_parameters(model)
+        self._traced = None     # None: not tried yet; False: eager only
+        # saturated recurrent units (far out-of-distribution poses) produce subnormal floats,
+        # which make the CPU's LSTM several times slower; flushing them to zero changes nothing
+        # a probability can show
+        torch.set_flush_denormal(True)
+
+    def _inference_model(self, features: torch.Tensor):
+        """The model traced to a TorchScript graph on first use (built here from the loaded
+        weights, never read from a file): the CfC's 20 steps x 3 wired layers of small ops run
+        several times faster without Python in between. The trace is checked against the eager
+        model on the first batch; any difference or failure keeps the eager model."""
+        if self._traced is None:
+            self._traced = False
+            example = features[:8] if len(features) >= 2 else torch.cat([features, features])
+            try:
+                with warnings.catch_warnings(), torch.no_grad():
+                    warnings.simplefilter("ignore")
+                    traced = torch.jit.trace(self.model, example, check_trace=False)
+                    ok = all(torch.allclose(traced(x), self.model(x), rtol=1e-5, atol=1e-6)
+                             for x in (features, example[:1]))
+                self._traced = traced if ok else False
+            except Exception:          # noqa: BLE001 - any tracing problem: stay eager
+                self._traced = False
+        return self._traced or self.model
 
     def predict_proba(self, X) -> np.ndarray:
         X = check_windows(X, self.L)
@@ -180,7 +205,7 @@ class NetworkDetector:
             return np.zeros(0, dtype=np.float32)
         features = torch.from_numpy(self.preprocessor.transform(X))
         with torch.inference_mode():
-            return torch.sigmoid(self.model(features)).numpy().astype(np.float32, copy=False)
+            return torch.sigmoid(self._inference_model(features)(features)).numpy().astype(np.float32, copy=False)
 
     score = predict_proba
 

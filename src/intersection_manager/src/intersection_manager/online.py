@@ -42,6 +42,7 @@ class OnlineDetectorParams:
     min_travel_m: float = 0.5
     threat_distance_m: float = 3.0
     absent_hold_ticks: int = 20
+    standing_clear_ticks: int = 20
     intersection_id: str | None = "I0"
     map_name: str = "minicity"
 
@@ -59,7 +60,7 @@ class OnlineDetectorParams:
             bad("threshold", "must be a probability in [0, 1]")
         if self.forget_s < self.stale_s:
             bad("forget_s", f"must be >= stale_s ({self.stale_s} s)")
-        for name, lo in (("L", 1), ("clear_after_ticks", 1), ("absent_hold_ticks", 0)):
+        for name, lo in (("L", 1), ("clear_after_ticks", 1), ("absent_hold_ticks", 0), ("standing_clear_ticks", 0)):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int) or val < lo:
                 bad(name, f"must be an integer >= {lo}")
@@ -121,6 +122,7 @@ class _Flag:
     probability: float
     below: int = 0
     absent: int = 0
+    standing: int = 0
 
 
 class OnlineDetector:
@@ -141,7 +143,7 @@ class OnlineDetector:
                  max_gap_s: float = 0.5, threshold: float | None = None, *, stale_s: float = 1.0,
                  forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
                  clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
-                 min_travel_m: float = 0.5, threat_distance_m: float = 3.0):
+                 min_travel_m: float = 0.5, threat_distance_m: float = 3.0, standing_clear_ticks: int = 20):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -161,7 +163,7 @@ class OnlineDetector:
             forget_s=float(forget_s), clear_after_ticks=int(clear_after_ticks),
             absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id,
             hold_near_box_m=float(hold_near_box_m), min_travel_m=float(min_travel_m),
-            threat_distance_m=float(threat_distance_m))
+            threat_distance_m=float(threat_distance_m), standing_clear_ticks=int(standing_clear_ticks))
         self.params.validate()
         PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
         self.detector = detector
@@ -180,7 +182,8 @@ class OnlineDetector:
                    stale_s=params.stale_s, forget_s=params.forget_s, city_map=city_map,
                    intersection_id=params.intersection_id, clear_after_ticks=params.clear_after_ticks,
                    absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m,
-                   min_travel_m=params.min_travel_m, threat_distance_m=params.threat_distance_m)
+                   min_travel_m=params.min_travel_m, threat_distance_m=params.threat_distance_m,
+                   standing_clear_ticks=params.standing_clear_ticks)
 
     # ---- input -------------------------------------------------------------------------------
     def push(self, vehicle_id: str, t, x, y, theta) -> bool:
@@ -236,9 +239,16 @@ class OnlineDetector:
         for e in estimates:
             seen.add(e.vehicle_id)
             flag = self._flags.get(e.vehicle_id)
-            if self._frozen(e):
+            frozen = self._frozen(e)
+            if frozen:
                 if flag is not None:            # keep the flag, neither raised nor cleared here
                     flag.probability, flag.absent = e.probability, 0
+                    flag.standing = flag.standing + 1 if frozen == "standing" else 0
+                    # ... except after standing still for a while: a car that is not moving
+                    # endangers nobody, and a flagged car gets no reservation, so a false flag on
+                    # a waiting car would otherwise hold it (and the cars behind it) for ever
+                    if 0 < self.params.standing_clear_ticks <= flag.standing:
+                        del self._flags[e.vehicle_id]
                 continue
             if e.probability >= self.threshold:
                 self._flags[e.vehicle_id] = _Flag(e.probability)
@@ -269,15 +279,16 @@ class OnlineDetector:
                 out.add(vid)
         return out
 
-    def _frozen(self, estimate) -> bool:
-        """Estimates the models were never trained on neither raise nor clear a flag: windows near
-        or inside the intersection box (removed from training, as in the paper) and windows of a
-        car standing still (waiting at a line or in a queue shows no driving behaviour)."""
+    def _frozen(self, estimate) -> str:
+        """Estimates the models were never trained on neither raise nor clear a flag: windows of a
+        car standing still ("standing": waiting at a line or in a queue shows no driving
+        behaviour) and windows near or inside the intersection box ("near_box": removed from
+        training, as in the paper). '' for an estimate that counts."""
         if estimate.window is not None and self.params.min_travel_m > 0:
             w = np.asarray(estimate.window)
             if np.hypot(*np.diff(w[:, :2], axis=0).T).sum() < self.params.min_travel_m:
-                return True
-        return self._near_box(estimate.vehicle_id)
+                return "standing"
+        return "near_box" if self._near_box(estimate.vehicle_id) else ""
 
     def _near_box(self, vehicle_id: str) -> bool:
         """Near or inside the intersection box the models were not trained (the paper removes those

@@ -3,17 +3,22 @@
 The mocap rigid body sits ``body_offset_x`` ahead of base_link (the rear axle centre); the speed is
 estimated from the pose ``speed_window`` seconds ago, long enough that 1 mm of mocap noise does
 not swamp it. A stale or missing pose makes :meth:`pose` return None, so the planner stops.
+:meth:`pose_at` looks up where the car was up to ``history_s`` ago (to place what a sensor saw
+then, see :mod:`minicity_autonomy.perceived`).
 """
 import collections
 import math
 
 
 class MocapLocalization:
-    def __init__(self, body_offset_x: float = 0.165, speed_window: float = 0.1, timeout: float = 0.5):
-        if not speed_window > 0 or not timeout > 0:
-            raise ValueError("localization: speed_window and timeout must be > 0 s")
+    def __init__(self, body_offset_x: float = 0.165, speed_window: float = 0.1, timeout: float = 0.5,
+                 history_s: float = 1.0):
+        if not speed_window > 0 or not timeout > 0 or not history_s > 0:
+            raise ValueError("localization: speed_window, timeout and history_s must be > 0 s")
         self.body_offset_x, self.speed_window, self.timeout = float(body_offset_x), float(speed_window), float(timeout)
+        self.history_s = float(history_s)
         self._history = collections.deque()
+        self._past = collections.deque()       # (t, x, y, yaw) of base_link over the last history_s
         self.speed = None
         self.rejected = 0
 
@@ -24,6 +29,9 @@ class MocapLocalization:
             return False
         bx, by = x - self.body_offset_x * math.cos(yaw), y - self.body_offset_x * math.sin(yaw)
         self._history.append((t, bx, by, yaw))
+        self._past.append((t, bx, by, yaw))
+        while len(self._past) > 1 and self._past[0][0] < t - self.history_s:
+            self._past.popleft()
         while len(self._history) > 2 and self._history[1][0] <= t - self.speed_window:
             self._history.popleft()
         t0, x0, y0, _ = self._history[0]
@@ -38,6 +46,17 @@ class MocapLocalization:
             return None
         _, x, y, yaw = self._history[-1]
         return x, y, yaw
+
+    def pose_at(self, t: float):
+        """(x, y, yaw) of base_link at time ``t`` (the latest pose not newer than t), or None if t is
+        outside the remembered history (older than ``history_s``, or newer than timeout after the
+        last pose)."""
+        if not self._past or t < self._past[0][0] or t - self._past[-1][0] > self.timeout:
+            return None
+        for tk, x, y, yaw in reversed(self._past):
+            if tk <= t:
+                return x, y, yaw
+        return None
 
     @property
     def stamp(self):

@@ -34,6 +34,7 @@ BOX_OCCUPIED = "box_occupied"
 YIELD = "yield"
 CAR_AHEAD = "car_ahead"
 NO_ROUTE = "no_route"
+PERCEPTION = "perception"
 
 
 @dataclass
@@ -71,6 +72,7 @@ class PlannerParams:
     min_gap: float = 0.35
     time_gap: float = 1.0
     localization_timeout: float = 0.5
+    perception_timeout: float = 0.5
 
     def __post_init__(self):
         if self.route_mode not in ("scripted", "random"):
@@ -573,14 +575,16 @@ class Planner:
 
     # ---- main entry --------------------------------------------------------------------------
     def plan(self, t: float, pose, lane_detection=None, perceived_cars=(), intersection_permission=None,
-             pose_stamp: float = None, measured_speed: float = None) -> PlanOutput:
+             pose_stamp: float = None, measured_speed: float = None, perception_stamp: float = None) -> PlanOutput:
         """Plan at time ``t`` (s).
 
         ``pose``: (x, y, yaw) world, or None if localization is missing; ``pose_stamp``: when it was
         measured (None = now). ``lane_detection``: detected lines (see :func:`extract_lines`) or None.
         ``perceived_cars``: [(x, y, ...)] base_link positions of other cars seen by the car's sensors.
         ``intersection_permission``: True (admitted), False (hold at the stop line) or None (no
-        intersection manager: all-way stop).
+        intersection manager: all-way stop). ``perception_stamp``: when ``perceived_cars`` was
+        sensed (None = now); older than ``perception_timeout`` (or -inf: nothing yet) makes a car
+        with collision avoidance stop: it cannot see what is ahead (``perception_timeout`` 0: no check).
         """
         p = self.params
         if (pose is None or len(pose) < 3 or not all(math.isfinite(float(v)) for v in pose[:3])
@@ -632,7 +636,10 @@ class Planner:
                     speed, reason = v_stop, hold
         else:
             self._approach = None
-        if p.collision_avoidance:
+        if (p.collision_avoidance and p.perception_timeout > 0 and perception_stamp is not None
+                and not t - perception_stamp <= p.perception_timeout):
+            speed, reason = 0.0, PERCEPTION
+        elif p.collision_avoidance:
             v_follow = self._follow_speed(to_base_link(path, (x, y, yaw)), cars_bl, measured_speed or speed)
             if v_follow < speed:
                 speed, reason = v_follow, CAR_AHEAD
