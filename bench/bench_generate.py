@@ -2,8 +2,9 @@
 
 Rows: the lane-observation model and camera in the loop (render + real detector), each with 1
 worker and with all cores. Every row runs whole runs through intersection_manager.generate (bags
-written to a temporary directory), one run per mode, so the x-real-time includes bag writing,
-mocap and process start-up.
+written to a temporary directory), one run per mode and worker (the default dataset's 2-minute
+runs, balanced over the workers as in a 3-hour generation), so the x-real-time includes bag
+writing, mocap and process start-up.
 """
 import os
 import tempfile
@@ -16,7 +17,7 @@ RUN_S = {False: 120.0, True: 20.0}   # simulated seconds per run (camera in the 
 
 def _speed(camera: bool, workers: int) -> float:
     params = GenerateParams.from_yaml(DEFAULT_CONFIG, run_minutes=RUN_S[camera] / 60.0)
-    n_runs = max(len(MODES), workers)
+    n_runs = len(MODES) * workers      # whole rounds: no worker idles while another finishes
     with tempfile.TemporaryDirectory() as out:
         m = generate(out, hours=n_runs * RUN_S[camera] / 3600.0, modes=MODES, seed=0, workers=workers,
                      params=params, camera=camera, progress=False)

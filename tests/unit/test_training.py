@@ -39,7 +39,8 @@ def tiny_no_lane_shift(tmp_path_factory):
 def config(kind, **extra):
     epochs, lr = OVERFIT[kind]
     return resolve_config(kind, overrides={"epochs": epochs, "lr": lr, "batch_size": 32, "patience": 1000,
-                                           "dropout": 0.0, "num_threads": 1, "progress": False, **extra})
+                                           "dropout": 0.0, "num_threads": 1, "progress": False, "restarts": 1,
+                                           **extra})
 
 
 @pytest.mark.parametrize("kind", ["lstm", "gru", "cfc", "mlp", "speed-mlp", "fft-mlp"])
@@ -58,6 +59,22 @@ def test_training_is_deterministic(tiny, tmp_path):
     b = train_model("mlp", tiny, tmp_path / "b", config("mlp", epochs=5, dropout=0.1))
     X, _, _ = load_split(tiny, "train")
     np.testing.assert_array_equal(load_detector(a).predict_proba(X), load_detector(b).predict_proba(X))
+
+
+def test_restarts_keep_the_best_run_on_val(tiny, tmp_path):
+    import json
+
+    path = train_model("mlp", tiny, tmp_path, config("mlp", epochs=3, restarts=3, seed=5))
+    summary = json.loads((tmp_path / "mlp.history.json").read_text())["summary"]
+    runs = summary["restarts"]
+    assert [r["seed"] for r in runs] == [5, 6, 7]
+    best = min(runs, key=lambda r: r["val_score"])
+    assert summary["seed"] == best["seed"]
+    assert read_checkpoint_metadata(path)["training"]["seed"] == best["seed"]
+    # the kept run is the one trained from that seed alone
+    alone = train_model("mlp", tiny, tmp_path / "alone", config("mlp", epochs=3, restarts=1, seed=best["seed"]))
+    X, _, _ = load_split(tiny, "train")
+    np.testing.assert_array_equal(load_detector(path).predict_proba(X), load_detector(alone).predict_proba(X))
 
 
 def test_resolved_config_layers_common_model_and_overrides():

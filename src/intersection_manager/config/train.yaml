@@ -4,6 +4,7 @@
 
 common:
   seed: 0               # RNG seed for torch / numpy (weight init, batch order); int
+  restarts: 2           # train from seeds seed..seed+restarts-1, keep the best on the VAL split (same criterion as early stopping); int
   epochs: 300           # maximum number of epochs; int
   batch_size: 128       # windows per optimizer step; int
   lr: 1.0e-3            # Adam learning rate; 1

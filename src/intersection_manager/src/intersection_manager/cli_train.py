@@ -14,13 +14,15 @@ def add_arguments(parser):
     parser.add_argument("--config", default=None, help="training config yaml (default: intersection_manager/config/train.yaml)")
     parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
     parser.add_argument("--epochs", type=int, default=None, help="override the config's maximum epochs")
+    parser.add_argument("--restarts", type=int, default=None,
+                        help="override the config's restarts (seeds tried; the best on the val split is kept)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
 
 
 def run(args) -> int:
     from intersection_manager.training import resolve_config, train_model
 
-    overrides = {"seed": args.seed, "epochs": args.epochs}
+    overrides = {"seed": args.seed, "epochs": args.epochs, "restarts": args.restarts}
     if args.no_progress:
         overrides["progress"] = False
     try:

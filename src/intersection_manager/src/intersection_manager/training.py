@@ -6,7 +6,8 @@ dataset format written by ``minicity dataset``: a directory with ``manifest.json
 t_end float64 [N].
 
 Training: Adam on BCE-with-logits, minibatches in a seeded random order, early stopping on the
-validation loss (or accuracy) with the best weights restored, deterministic on CPU.
+validation loss (or accuracy) with the best weights restored, deterministic on CPU; optionally
+several restarts from consecutive seeds, the best on the val split kept.
 """
 from __future__ import annotations
 
@@ -131,7 +132,11 @@ def resolve_config(kind: str, config_path=None, overrides: dict | None = None) -
 
 
 def set_determinism(seed: int, num_threads: int, deterministic: bool = True) -> None:
-    """Seed torch and numpy, fix the CPU thread count, and request deterministic kernels."""
+    """Seed torch and numpy, fix the CPU thread count, and request deterministic kernels.
+
+    Subnormal floats are flushed to zero: once a network fits its training set its saturated
+    gates produce them, and they make CPU kernels several times slower."""
+    torch.set_flush_denormal(True)
     torch.manual_seed(int(seed))
     np.random.seed(int(seed) % 2 ** 32)
     torch.set_num_threads(int(num_threads))
@@ -165,17 +170,70 @@ def _loss_and_accuracy(model, features, labels, weights=None, batch_size: int = 
     return loss_sum / len(labels), correct / len(labels)
 
 
+def _fit(kind: str, cfg: dict, seed: int, L: int, data: dict) -> dict:
+    """One training run from ``seed``: the best epoch's weights (by the early-stopping criterion)
+    and the per-epoch history."""
+    from tqdm import tqdm
+
+    set_determinism(seed, cfg["num_threads"], cfg["deterministic"])
+    f_train, t_train, w_train = data["f_train"], data["t_train"], data["w_train"]
+    arch = architecture_of(kind, cfg)
+    model = build_model(kind, L, **arch)
+    optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
+    generator = torch.Generator().manual_seed(int(seed))
+    batch_size, n = int(cfg["batch_size"]), len(t_train)
+    by_accuracy = cfg["early_stopping"] == "val_accuracy"
+
+    best_key, best_state, best_epoch, history = None, None, -1, []
+    start = time.perf_counter()
+    bar = tqdm(range(int(cfg["epochs"])), desc=f"train {kind} (seed {seed})", disable=not cfg["progress"],
+               dynamic_ncols=True, leave=True)
+    for epoch in bar:
+        model.train()
+        loss_sum, correct = 0.0, 0
+        for idx in torch.randperm(n, generator=generator).split(batch_size):
+            xb, yb = f_train[idx], t_train[idx]
+            logits = model(xb)
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, yb, weight=w_train[idx])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg["grad_clip"]:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
+            optimizer.step()
+            loss_sum += loss.item() * len(idx)
+            correct += ((logits.detach() >= 0).float() == yb).sum().item()
+        val_loss, val_acc = _loss_and_accuracy(model, data["f_val"], data["t_val"], data["w_val"])
+        row = {"epoch": epoch, "train_loss": loss_sum / n, "train_accuracy": correct / n,
+               "val_loss": val_loss, "val_accuracy": val_acc}
+        history.append(row)
+        key = (-val_acc, val_loss) if by_accuracy else (val_loss,)
+        if best_key is None or key < best_key:
+            best_key, best_epoch = key, epoch
+            best_state = copy.deepcopy(model.state_dict())
+        bar.set_postfix(loss=f"{row['train_loss']:.3f}", acc=f"{row['train_accuracy']:.3f}",
+                        val_loss=f"{val_loss:.3f}", val_acc=f"{val_acc:.3f}")
+        if epoch - best_epoch >= int(cfg["patience"]):
+            break
+    bar.close()
+    model.load_state_dict(best_state)
+    return {"seed": int(seed), "key": best_key, "model": model, "arch": arch, "best_epoch": best_epoch,
+            "history": history, "seconds": time.perf_counter() - start}
+
+
 def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> Path:
     """Train ``kind`` on ``dataset_dir`` and write ``out_dir/<kind>.safetensors``; returns its path.
 
-    Also writes ``<kind>.train.yaml`` (the resolved config) and ``<kind>.history.json`` (per-epoch
-    losses and accuracies). ``config`` is a resolved config (:func:`resolve_config`); default: the
-    package's train.yaml.
+    With ``restarts`` = k > 1 the model is trained from seeds ``seed .. seed + k - 1`` and the run
+    with the best validation score (the early-stopping criterion) is kept: model selection on the
+    val split only, never on test. Also writes ``<kind>.train.yaml`` (the resolved config) and
+    ``<kind>.history.json`` (per-epoch losses and accuracies of the kept run, every run's score).
+    ``config`` is a resolved config (:func:`resolve_config`); default: the package's train.yaml.
     """
-    from tqdm import tqdm
-
     cfg = dict(config) if config is not None else resolve_config(kind)
     cfg["kind"] = kind
+    restarts = int(cfg.get("restarts", 1))
+    if restarts < 1:
+        raise ValueError(f"restarts must be an integer >= 1, got {cfg.get('restarts')!r}")
     manifest = load_manifest(dataset_dir)
     L, rate_hz = int(manifest["L"]), float(manifest["rate_hz"])
     X_train, y_train, _ = load_split(dataset_dir, "train")
@@ -185,75 +243,39 @@ def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> 
                          f"(got {len(X_train)} and {len(X_val)} windows)")
 
     prev_deterministic = torch.are_deterministic_algorithms_enabled()
-    set_determinism(cfg["seed"], cfg["num_threads"], cfg["deterministic"])
     try:
         map_name = manifest.get("params", {}).get("map_name", "minicity")
         pre = Preprocessor(FEATURIZER_OF[kind], L, rate_hz, cfg["anchor"], map_name).fit(X_train)
-        f_train = torch.from_numpy(pre.transform(X_train))
-        f_val = torch.from_numpy(pre.transform(X_val))
         t_train = torch.from_numpy(y_train.astype(np.float32))
         t_val = torch.from_numpy(y_val.astype(np.float32))
-
-        arch = architecture_of(kind, cfg)
-        model = build_model(kind, L, **arch)
-        optimizer = torch.optim.Adam(model.parameters(), lr=float(cfg["lr"]),
-                                     weight_decay=float(cfg["weight_decay"]))
-        generator = torch.Generator().manual_seed(int(cfg["seed"]))
-        w_train = class_weights(t_train, bool(cfg["class_balance"]))
-        w_val = class_weights(t_val, bool(cfg["class_balance"]))
-        batch_size, n = int(cfg["batch_size"]), len(t_train)
-        by_accuracy = cfg["early_stopping"] == "val_accuracy"
-
-        best_key, best_state, best_epoch, history = None, None, -1, []
-        start = time.perf_counter()
-        bar = tqdm(range(int(cfg["epochs"])), desc=f"train {kind}", disable=not cfg["progress"],
-                   dynamic_ncols=True, leave=True)
-        for epoch in bar:
-            model.train()
-            loss_sum, correct = 0.0, 0
-            for idx in torch.randperm(n, generator=generator).split(batch_size):
-                xb, yb = f_train[idx], t_train[idx]
-                logits = model(xb)
-                loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, yb, weight=w_train[idx])
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if cfg["grad_clip"]:
-                    torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
-                optimizer.step()
-                loss_sum += loss.item() * len(idx)
-                correct += ((logits.detach() >= 0).float() == yb).sum().item()
-            val_loss, val_acc = _loss_and_accuracy(model, f_val, t_val, w_val)
-            row = {"epoch": epoch, "train_loss": loss_sum / n, "train_accuracy": correct / n,
-                   "val_loss": val_loss, "val_accuracy": val_acc}
-            history.append(row)
-            key = (-val_acc, val_loss) if by_accuracy else (val_loss,)
-            if best_key is None or key < best_key:
-                best_key, best_epoch = key, epoch
-                best_state = copy.deepcopy(model.state_dict())
-            bar.set_postfix(loss=f"{row['train_loss']:.3f}", acc=f"{row['train_accuracy']:.3f}",
-                            val_loss=f"{val_loss:.3f}", val_acc=f"{val_acc:.3f}")
-            if epoch - best_epoch >= int(cfg["patience"]):
-                break
-        bar.close()
-        seconds = time.perf_counter() - start
-        model.load_state_dict(best_state)
-        train_loss, train_acc = _loss_and_accuracy(model, f_train, t_train)
-        val_loss, val_acc = _loss_and_accuracy(model, f_val, t_val)
+        data = {"f_train": torch.from_numpy(pre.transform(X_train)), "t_train": t_train,
+                "w_train": class_weights(t_train, bool(cfg["class_balance"])),
+                "f_val": torch.from_numpy(pre.transform(X_val)), "t_val": t_val,
+                "w_val": class_weights(t_val, bool(cfg["class_balance"]))}
+        runs = [_fit(kind, cfg, int(cfg["seed"]) + k, L, data) for k in range(restarts)]
+        best = min(runs, key=lambda r: r["key"])
+        model = best["model"]
+        train_loss, train_acc = _loss_and_accuracy(model, data["f_train"], t_train)
+        val_loss, val_acc = _loss_and_accuracy(model, data["f_val"], t_val)
     finally:
         torch.use_deterministic_algorithms(prev_deterministic)
 
-    summary = {"best_epoch": best_epoch, "epochs_run": len(history), "seconds": round(seconds, 3),
+    summary = {"best_epoch": best["best_epoch"], "epochs_run": len(best["history"]),
+               "seconds": round(sum(r["seconds"] for r in runs), 3),
                "train_loss": train_loss, "train_accuracy": train_acc, "val_loss": val_loss,
-               "val_accuracy": val_acc, "seed": int(cfg["seed"]), "n_train": n, "n_val": len(t_val),
-               "dataset": str(dataset_dir)}
+               "val_accuracy": val_acc, "seed": best["seed"], "n_train": len(t_train), "n_val": len(t_val),
+               "dataset": str(dataset_dir),
+               "restarts": [{"seed": r["seed"], "best_epoch": r["best_epoch"], "val_score": list(r["key"])}
+                            for r in runs]}
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = save_checkpoint(out_dir / f"{kind}.safetensors", model, kind, arch, pre,
+    path = save_checkpoint(out_dir / f"{kind}.safetensors", model, kind, best["arch"], pre,
                            manifest["sha256"], summary)
     (out_dir / f"{kind}.train.yaml").write_text(
         f"# resolved training config of {path.name} (data sha256 {manifest['sha256']})\n"
         + yaml.safe_dump(cfg, sort_keys=False))
-    (out_dir / f"{kind}.history.json").write_text(json.dumps({"summary": summary, "epochs": history}, indent=1) + "\n")
+    (out_dir / f"{kind}.history.json").write_text(
+        json.dumps({"summary": summary, "epochs": best["history"]}, indent=1) + "\n")
     return path
 
 
