@@ -15,6 +15,7 @@
   <arg name="mocap_topic" default="/vrpn_client_node/$(arg car)/pose"/>
   <arg name="hw_camera_topic" default="camera/image_raw" doc="real camera driver topic (sim:=false)"/>
   <arg name="hw_motor_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0" doc="real motor driver input (sim:=false)"/>
+  <arg name="perception_timeout" default="0.5" doc="s; the car stops when its perceived_cars (obstacle sensor) report is older; 0 = a car without an obstacle sensor (no check, no collision avoidance)"/>
 
   <group ns="$(arg car)">
     <node pkg="failure_injection" type="failure_manager" name="failure_manager" output="screen" required="true">
@@ -37,6 +38,7 @@
       <param name="map" value="$(arg map)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="synthetic_manual_driver" value="$(arg sim)"/>
+      <param name="planner/perception_timeout" value="$(arg perception_timeout)"/>
       <remap from="localization" to="$(arg mocap_topic)"/>
     </node>
 

@@ -2,7 +2,7 @@
 <!-- The intersection computer: reservation manager (AIM tiles) and the online failure detector
      (FailureNet or a baseline on every car's mocap pose) with warnings to approaching cars. -->
 <launch>
-  <arg name="model" default="cfc" doc="shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, speed-threshold, fft-threshold, kalman)"/>
+  <arg name="model" default="gru" doc="shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, speed-threshold, fft-threshold, kalman)"/>
   <arg name="checkpoint" default="" doc="a checkpoint/baseline file instead of a shipped model"/>
   <arg name="threshold" default="0.5" doc="detection threshold Z_bar"/>
   <arg name="rate" default="2.0" doc="Hz, pose sampling rate of the windows (must match the model)"/>

@@ -6,7 +6,7 @@
   <arg name="car1" default="nominal"/>
   <arg name="car2" default="nominal"/>
   <arg name="car3" default="none"/>
-  <arg name="model" default="cfc"/>
+  <arg name="model" default="gru"/>
   <arg name="checkpoint" default=""/>
   <arg name="threshold" default="0.5"/>
   <arg name="map" default="minicity"/>

@@ -51,7 +51,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--failure", default=os.environ.get("DEMO_FAILURE", "periodic"), help="car2's failure mode")
     parser.add_argument("--seconds", type=float, default=float(os.environ.get("DEMO_SECONDS", 60)))
-    parser.add_argument("--model", default=os.environ.get("DEMO_MODEL", "cfc"))
+    parser.add_argument("--model", default=os.environ.get("DEMO_MODEL", "gru"))
     parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
     args = parser.parse_args()
     from intersection_manager.checkpoint import load_detector

@@ -7,7 +7,7 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 OUT="${1:-$ROOT/data/table2}"
-HOURS="${HOURS:-3}"
+HOURS="${HOURS:-5}"
 SEED="${SEED:-1}"
 EPOCHS="${EPOCHS:-}"
 mkdir -p "$OUT"

@@ -1,5 +1,5 @@
 """Three nominal cars cross the intelligent intersection with reservations through the real nodes
-(short version of `minicity drive-eval --cars 3 --minutes 5 --rtf 0.5 --intersection cfc`, issues 4
+(short version of `minicity drive-eval --cars 3 --minutes 5 --rtf 0.5 --intersection gru`, issues 4
 and 8): no collision, no road departure, no deadlock (every car keeps driving, the cars cross on
 grants and release them).
 
@@ -21,7 +21,7 @@ CARS = [("car1", "nominal"), ("car2", "nominal"), ("car3", "nominal")]
 
 def test_three_nominal_cars_cross_with_reservations(tmp_path):
     bags = run_sil_session(CARS, 75.0, tmp_path / "city", rtf=0.5, seed=4,
-                           intersection={"model": "cfc", "vehicles": "[car1,car2,car3]"})
+                           intersection={"model": "gru", "vehicles": "[car1,car2,car3]"})
     result = evaluate_bag(bags[0], load_map("minicity"), [n for n, _ in CARS])
     assert result["collisions"] == [], result["collisions"]
     for name, m in result["cars"].items():

@@ -56,6 +56,22 @@ def test_reservations_through_the_service(intersection):
     assert "intersection_id: \"I0\"" in intersection.rostopic_echo("/intersection/signal_state")
     state = TopicProbe("/intersection/signal_state", SignalState).wait(1, timeout=5)
     assert "waiting" in state.holders and len(state.approaches) == len(state.states) == 4
+    # the car leaves the box and releases its grant with the real `rostopic pub`; `rostopic echo`
+    # shows the release and the signal state drops the holder
+    import threading
+    echoed = {}
+    echo = threading.Thread(target=lambda: echoed.update(out=intersection.rostopic_echo("/intersection/release")))
+    echo.start()
+    time.sleep(1.5)
+    pub = intersection.run(["rostopic", "pub", "-1", "/intersection/release", "minicity_msgs/ReservationRelease",
+                            f"{{vehicle_id: waiting, reservation_id: {first.reservation_id}}}"], timeout=30)
+    assert pub.returncode == 0, pub.stderr
+    echo.join(timeout=30)
+    assert "vehicle_id: \"waiting\"" in echoed.get("out", ""), echoed
+    deadline = time.time() + 5
+    while "waiting" in state.holders and time.time() < deadline:
+        state = TopicProbe("/intersection/signal_state", SignalState).wait(1, timeout=5)
+    assert "waiting" not in state.holders
 
 
 def test_warnings_reach_only_cars_in_entrance_zones(intersection):

@@ -30,6 +30,10 @@ def test_hardware_car_remaps_to_the_real_driver_topics():
     assert out.returncode == 0, out.stderr
     params = yaml.safe_load(out.stdout)
     assert params["/car1/autonomy/synthetic_manual_driver"] is False
+    assert params["/car1/autonomy/planner/perception_timeout"] == 0.5     # the planner.yaml default, kept
+    out = subprocess.run(["roslaunch", "--dump-params", str(ROOT / "launch" / "car.launch"), "sim:=false",
+                          "perception_timeout:=0"], capture_output=True, text=True)
+    assert yaml.safe_load(out.stdout)["/car1/autonomy/planner/perception_timeout"] == 0
 
 
 def test_rviz_config_shows_the_detector_markers():

@@ -315,9 +315,9 @@ def test_a_flag_expires_after_standing_still_for_a_while():
         def predict_proba(self, X):
             return np.where(np.hypot(*(X[:, -1, :2] - X[:, 0, :2]).T) > 0.5, 0.9, 0.1)
 
-    def run(standing_clear_ticks):
+    def run(standing_clear_ticks, stopped_travel_m=0.1):
         det = OnlineDetector(UnsafeWhileMoving(), min_travel_m=0.5, hold_near_box_m=0.0,
-                             standing_clear_ticks=standing_clear_ticks)
+                             standing_clear_ticks=standing_clear_ticks, stopped_travel_m=stopped_travel_m)
         history = []
         for t in np.round(np.arange(0.0, 60.0, 0.05), 9):   # drives 15 s, then waits (e.g. at a line)
             det.push("car", float(t), 50.0 + 0.3 * min(float(t), 15.0), 60.0, 0.0)
@@ -329,6 +329,9 @@ def test_a_flag_expires_after_standing_still_for_a_while():
     expiring = run(20)
     assert any(f for t, f in expiring if t <= 15.0)            # flagged while driving
     cleared_at = min(t for t, f in expiring if t > 15.0 and not f)
-    # standing windows start ~8 s after stopping (< 0.5 m in 10 s), then 20 ticks = 10 s
-    assert 30.0 <= cleared_at <= 36.0
+    # standing is seen 2 s after stopping (< 0.1 m in the last 2 s), then 20 ticks = 10 s
+    assert 26.0 <= cleared_at <= 28.5
+    # with only the whole-window rule: ~8 s after stopping (< 0.5 m in 10 s), then 10 s
+    late = min(t for t, f in run(20, stopped_travel_m=0.0) if t > 15.0 and not f)
+    assert 30.0 <= late <= 36.0
     assert all(f for t, f in run(0) if t > 15.0)               # 0: held for ever

@@ -2,9 +2,9 @@
 # Units: s, Hz, m (REP-103).
 
 # Detector: a shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, or a fitted baseline
-# such as speed-threshold) or a path to a .safetensors checkpoint / baseline .json. Default cfc (the best
-# FailureNet of the validation table, README).
-model: cfc
+# such as speed-threshold) or a path to a .safetensors checkpoint / baseline .json. Default gru: the
+# FailureNet that is best in closed-loop deployment (100 %) and second in the validation table (README).
+model: gru
 # Detection threshold Z_bar on the model's probability; a vehicle with probability >= Z_bar is
 # flagged unsafe [-]. Default 0.5.
 threshold: 0.5
@@ -36,6 +36,11 @@ threat_distance_m: 3.0
 # A flagged vehicle without an estimate (mocap lost, buffer refilling after a dropout) stays
 # flagged for this many ticks [ticks]. Default 20 (10 s at 2 Hz, the time to refill L = 20 poses).
 absent_hold_ticks: 20
+# A window whose car moved less than stopped_travel_m in its last stopped_s (it is standing now:
+# waiting after a warning or in a queue away from the stop line) counts as standing too [s, m].
+# Defaults 2.0 s and 0.1 m (cruising covers 0.6 m in 2 s); stopped_travel_m 0 disables it.
+stopped_s: 2.0
+stopped_travel_m: 0.1
 # A flag held through standing windows (see min_travel_m) is cleared after this many consecutive
 # standing ticks: a car that is not moving endangers nobody, and a flagged car gets no reservation,
 # so a false flag on a waiting car would hold it for ever [ticks]. Default 20 (10 s at 2 Hz); 0 = never.

@@ -1,6 +1,7 @@
-# resolved training config of speed-mlp.safetensors (data sha256 55c1da5ea566fc30cccb97e005a66797a83588c44e2746ebd5f7ad22279e0713)
+# resolved training config of speed-mlp.safetensors (data sha256 3e58e2ff1542096eca6a331be4fda3198d9641efc8769c5413bbb440a62757e1)
 seed: 0
-epochs: 60
+restarts: 2
+epochs: 300
 batch_size: 128
 lr: 0.001
 weight_decay: 0.0

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from failure_injection.modes import FAILURE_MODES
 
-DEFAULT_METHODS = ("cfc", "lstm", "gru", "mlp", "speed-threshold", "fft-threshold", "kalman")
+DEFAULT_METHODS = ("lstm", "cfc", "gru", "mlp", "speed-threshold", "fft-threshold", "kalman")
 
 
 def add_arguments(parser):

@@ -307,7 +307,7 @@ def add_arguments(parser):
     parser.add_argument("--runs", type=int, default=20, help="paired sessions per mode (default 20)")
     parser.add_argument("--modes", nargs="+", default=None,
                         help="failure modes of car B (default: every failure mode)")
-    parser.add_argument("--detector", default="cfc",
+    parser.add_argument("--detector", default="gru",
                         help="shipped model name or checkpoint/baseline path (default: the shipped lstm)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every session (default 0)")
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,

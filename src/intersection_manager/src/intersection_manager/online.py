@@ -29,7 +29,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "failure_detec
 class OnlineDetectorParams:
     """Parameters of the online detector (documented in config/failure_detector.yaml)."""
 
-    model: str = "cfc"
+    model: str = "gru"
     threshold: float = 0.5
     L: int = 20
     rate_hz: float = 2.0
@@ -40,6 +40,8 @@ class OnlineDetectorParams:
     clear_after_ticks: int = 4
     hold_near_box_m: float = 0.5
     min_travel_m: float = 0.5
+    stopped_s: float = 2.0
+    stopped_travel_m: float = 0.1
     threat_distance_m: float = 3.0
     absent_hold_ticks: int = 20
     standing_clear_ticks: int = 20
@@ -49,7 +51,8 @@ class OnlineDetectorParams:
     def validate(self, source: str = "failure detector parameters") -> None:
         def bad(name, why):
             raise ValueError(f"{source}: {name}={getattr(self, name)!r} {why}")
-        for name in ("threshold", "rate_hz", "max_gap_s", "tick_rate_hz", "stale_s", "forget_s"):
+        for name in ("threshold", "rate_hz", "max_gap_s", "tick_rate_hz", "stale_s", "forget_s", "stopped_s",
+                     "stopped_travel_m"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
                 bad(name, "must be a finite number")
@@ -143,7 +146,8 @@ class OnlineDetector:
                  max_gap_s: float = 0.5, threshold: float | None = None, *, stale_s: float = 1.0,
                  forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
                  clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
-                 min_travel_m: float = 0.5, threat_distance_m: float = 3.0, standing_clear_ticks: int = 20):
+                 min_travel_m: float = 0.5, threat_distance_m: float = 3.0, standing_clear_ticks: int = 20,
+                 stopped_s: float = 2.0, stopped_travel_m: float = 0.1):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -163,7 +167,8 @@ class OnlineDetector:
             forget_s=float(forget_s), clear_after_ticks=int(clear_after_ticks),
             absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id,
             hold_near_box_m=float(hold_near_box_m), min_travel_m=float(min_travel_m),
-            threat_distance_m=float(threat_distance_m), standing_clear_ticks=int(standing_clear_ticks))
+            threat_distance_m=float(threat_distance_m), standing_clear_ticks=int(standing_clear_ticks),
+            stopped_s=float(stopped_s), stopped_travel_m=float(stopped_travel_m))
         self.params.validate()
         PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
         self.detector = detector
@@ -183,7 +188,8 @@ class OnlineDetector:
                    intersection_id=params.intersection_id, clear_after_ticks=params.clear_after_ticks,
                    absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m,
                    min_travel_m=params.min_travel_m, threat_distance_m=params.threat_distance_m,
-                   standing_clear_ticks=params.standing_clear_ticks)
+                   standing_clear_ticks=params.standing_clear_ticks, stopped_s=params.stopped_s,
+                   stopped_travel_m=params.stopped_travel_m)
 
     # ---- input -------------------------------------------------------------------------------
     def push(self, vehicle_id: str, t, x, y, theta) -> bool:
@@ -284,9 +290,14 @@ class OnlineDetector:
         car standing still ("standing": waiting at a line or in a queue shows no driving
         behaviour) and windows near or inside the intersection box ("near_box": removed from
         training, as in the paper). '' for an estimate that counts."""
-        if estimate.window is not None and self.params.min_travel_m > 0:
-            w = np.asarray(estimate.window)
-            if np.hypot(*np.diff(w[:, :2], axis=0).T).sum() < self.params.min_travel_m:
+        if estimate.window is not None:
+            step = np.hypot(*np.diff(np.asarray(estimate.window)[:, :2], axis=0).T)
+            if self.params.min_travel_m > 0 and step.sum() < self.params.min_travel_m:
+                return "standing"
+            # stopped now (waiting after a warning, or in a queue away from the stop line): the
+            # window ends in a standstill the models never saw outside the removed stop-line zone
+            recent = max(int(round(self.params.stopped_s * self.rate_hz)), 0)
+            if recent and self.params.stopped_travel_m > 0 and step[-recent:].sum() < self.params.stopped_travel_m:
                 return "standing"
         return "near_box" if self._near_box(estimate.vehicle_id) else ""
 
