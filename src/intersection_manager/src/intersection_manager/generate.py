@@ -32,11 +32,12 @@ import multiprocessing as mp
 import os
 import time
 import traceback
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from minicity_sim.params import load_params_yaml
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 DEFAULT_CONFIG = CONFIG_DIR / "generate.yaml"
@@ -94,25 +95,7 @@ class GenerateParams:
 
     @classmethod
     def from_yaml(cls, path=DEFAULT_CONFIG, **overrides) -> "GenerateParams":
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"generate config not found: {path}")
-        try:
-            doc = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid yaml: {exc}") from None
-        if not isinstance(doc, dict):
-            raise ValueError(f"{path}: expected a mapping")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(doc) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown key(s) {unknown}; known: {sorted(known)}")
-        doc.update({k: v for k, v in overrides.items() if v is not None})
-        p = cls.__new__(cls)
-        for f in fields(cls):
-            setattr(p, f.name, doc.get(f.name, f.default))
-        p.validate(str(path))
-        return p
+        return load_params_yaml(cls, path, "generate config", overrides=overrides)
 
 
 @dataclass

@@ -35,6 +35,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from minicity_sim.params import load_params_yaml
+
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 DEFAULT_CONFIG = CONFIG_DIR / "lane_observation.yaml"
 ROLES = ("center", "right")
@@ -83,25 +85,8 @@ class LaneObservationParams:
 
     @classmethod
     def from_yaml(cls, path=DEFAULT_CONFIG) -> "LaneObservationParams":
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"lane observation config not found: {path}")
-        try:
-            doc = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid yaml: {exc}") from None
-        if not isinstance(doc, dict):
-            raise ValueError(f"{path}: expected a mapping")
-        doc = {k: v for k, v in doc.items() if k != "measured"}  # 'measured': documentation only
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(doc) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown key(s) {unknown}; known: {sorted(known)}")
-        p = cls.__new__(cls)
-        for f in fields(cls):
-            setattr(p, f.name, doc.get(f.name, f.default))
-        p.validate(str(path))
-        return p
+        # 'measured': documentation only (how the error statistics were measured)
+        return load_params_yaml(cls, path, "lane observation config", ignore=("measured",))
 
     def role(self, role: str) -> tuple:
         """(offset bias, offset std, heading bias, heading std, drop rate) of ``role``."""

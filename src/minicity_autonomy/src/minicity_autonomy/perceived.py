@@ -20,9 +20,10 @@ class PerceivedCars:
     def update(self, stamp: float, cars_bl, sensor_pose) -> bool:
         """One report: ``cars_bl`` [M, 2 or 3] (x, y[, yaw]) in base_link at ``stamp``, seen from
         ``sensor_pose`` (x, y, yaw world of base_link at ``stamp``, None if unknown)."""
-        cars = np.asarray(cars_bl, float).reshape(-1, np.shape(cars_bl)[-1] if len(cars_bl) else 3)
-        if cars.shape[1] == 2:
-            cars = np.column_stack([cars, np.zeros(len(cars))])
+        cars = np.zeros((len(cars_bl), 3))
+        if len(cars_bl):
+            given = np.asarray(cars_bl, float)
+            cars[:, :given.shape[1]] = given
         if sensor_pose is None or not math.isfinite(stamp) or not np.isfinite(cars).all():
             self.dropped += 1
             return False
