@@ -13,7 +13,7 @@ def _rate(fn, min_time=1.0):
 
 
 def bench() -> list:
-    from minicity_autonomy.driver import FleetDriver
+    from minicity_experiments.driver import FleetDriver
     from minicity_sim.world import World
 
     rows = []

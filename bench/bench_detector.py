@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from intersection_manager.online import OnlineDetector
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 
 L, RATE = 20, 2.0
 VEHICLES = (1, 10, 100, 200)
@@ -109,7 +109,7 @@ def _push_us() -> float:
 
 
 def _request_us() -> float:
-    from minicity_sim.map import load_map
+    from minicity_common.map import load_map
     from intersection_manager.reservations import ReservationManager
 
     city = load_map("minicity")

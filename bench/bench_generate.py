@@ -1,7 +1,7 @@
 """Batch SIL data generation speed (minicity generate): simulated car-seconds per wall second.
 
 Rows: the lane-observation model and camera in the loop (render + real detector), each with 1
-worker and with all cores. Every row runs whole runs through intersection_manager.generate (bags
+worker and with all cores. Every row runs whole runs through minicity_experiments.generate (bags
 written to a temporary directory), one run per mode and worker (the default dataset's 2-minute
 runs, balanced over the workers as in a 3-hour generation), so the x-real-time includes bag
 writing, mocap and process start-up.
@@ -10,7 +10,7 @@ import os
 import tempfile
 
 from failure_injection.modes import MODES
-from intersection_manager.generate import DEFAULT_CONFIG, GenerateParams, generate
+from minicity_experiments.generate import DEFAULT_CONFIG, GenerateParams, generate
 
 RUN_S = {False: 120.0, True: 20.0}   # simulated seconds per run (camera in the loop is slow)
 

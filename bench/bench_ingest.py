@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 for sub in ("src/failure_injection/src", "src/intersection_manager/src"):
     sys.path.insert(0, str(ROOT / sub))
 
-from intersection_manager.bagio import BagWriter, read_pose_streams  # noqa: E402
+from minicity_learning.bagio import BagWriter, read_pose_streams  # noqa: E402
 
 N_CARS = 4
 RATE_HZ = 100.0

@@ -12,7 +12,7 @@ for pkg in ("minicity_sim", "minicity_autonomy"):
 
 from minicity_autonomy.lane_detection import LaneDetector  # noqa: E402
 from minicity_sim.camera import CameraModel, CameraRenderer, load_render_params  # noqa: E402
-from minicity_sim.map import load_map  # noqa: E402
+from minicity_common.map import load_map  # noqa: E402
 
 REAL = Path("/work/shared/external/lane_images")
 REAL_SETS = {"udacity": "udacity*/test_images/*.jpg", "duckietown": "duckietown/*/*.*g",

@@ -17,8 +17,8 @@ import torch
 from intersection_manager.checkpoint import NetworkDetector, load_detector
 from intersection_manager.models import MODEL_KINDS, FEATURIZER_OF, build_model
 from intersection_manager.preprocessing import Preprocessor
-from intersection_manager.synthetic import make_synthetic_dataset
-from intersection_manager.training import load_manifest, load_split, resolve_config, train_model
+from minicity_learning.synthetic import make_synthetic_dataset
+from minicity_learning.training import load_manifest, load_split, resolve_config, train_model
 
 BATCHES = (1, 32, 256)
 TRAIN_EPOCHS = 2

@@ -1,6 +1,6 @@
 """Safety evaluation: intersection collisions caused by failing cars, warnings off vs on.
 
-Runs ``minicity safety-eval`` (intersection_manager.cli_safety_eval) in the headless batch SIL:
+Runs ``minicity safety-eval`` (minicity_experiments.cli_safety_eval) in the headless batch SIL:
 ``BENCH_SAFETY_RUNS`` paired sessions per mode (default 20) for the modes periodic, lane_shift,
 speeding, manual, with the detector ``BENCH_SAFETY_DETECTOR`` (default: the shipped ``cfc``) and
 ``BENCH_SAFETY_WORKERS`` processes (default: all cores). A session is ~25-30 s of sim time, about
@@ -16,7 +16,7 @@ MODES = ("periodic", "lane_shift", "speeding", "manual")
 
 
 def bench() -> list:
-    from intersection_manager.cli_safety_eval import safety_eval
+    from minicity_experiments.cli_safety_eval import safety_eval
 
     runs = int(os.environ.get("BENCH_SAFETY_RUNS", "20"))
     detector = os.environ.get("BENCH_SAFETY_DETECTOR", "cfc")

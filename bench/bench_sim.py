@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from minicity_sim.mocap import Mocap, MocapParams
 from minicity_sim.world import World
 

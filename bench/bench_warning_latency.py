@@ -17,9 +17,9 @@ SECONDS = float(os.environ.get("BENCH_LATENCY_SECONDS", 40))
 
 
 def bench():
-    from minicity_ros import RosSession
+    from minicity_experiments.ros_session import RosSession
     from intersection_manager.baselines import ThresholdBaseline
-    from minicity_sim.map import load_map
+    from minicity_common.map import load_map
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-latency-"))
     det = ThresholdBaseline("speed-threshold")
@@ -33,7 +33,7 @@ def bench():
         import rospy
         from geometry_msgs.msg import PoseStamped
         from minicity_msgs.msg import IntersectionWarning
-        from minicity_sim.rosutil import pose_stamped
+        from minicity_common.rosutil import pose_stamped
         rospy.init_node("bench_latency", anonymous=True, disable_signals=True)
         city = load_map("minicity")
         lane = city.lanes[city.intersections["I0"].approaches[0].lane_id]

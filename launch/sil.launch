@@ -11,8 +11,8 @@
   <arg name="camera" default="true" doc="render the forward cameras"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
   <arg name="mocap_rate" default="100" doc="Hz per car"/>
-  <arg name="intrinsics" default="$(find minicity_sim)/config/camera/front_camera.yaml"/>
-  <arg name="extrinsics" default="$(find minicity_sim)/config/camera/front_camera_mount.yaml"/>
+  <arg name="intrinsics" default="$(find minicity_common)/config/camera/front_camera.yaml"/>
+  <arg name="extrinsics" default="$(find minicity_common)/config/camera/front_camera_mount.yaml"/>
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 

@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from minicity_ros import run_sil_session
+from minicity_experiments.ros_session import run_sil_session
 
 
 class LiveStatus:
@@ -55,10 +55,10 @@ def main() -> int:
     parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
     args = parser.parse_args()
     from intersection_manager.checkpoint import load_detector
-    from intersection_manager.deploy_eval import deployment_accuracy, plot_timeline, score_session
-    from minicity_sim.map import load_map
+    from minicity_experiments.deploy_eval import deployment_accuracy, plot_timeline, score_session
+    from minicity_common.map import load_map
     from minicity_sim.plotting import plot_map
-    from intersection_manager.bagio import read_bag
+    from minicity_learning.bagio import read_bag
 
     try:
         detector = load_detector(args.model)

@@ -2,7 +2,7 @@
 import os
 import pytest
 
-from minicity_ros import ROOT, RosSession
+from minicity_experiments.ros_session import ROOT, RosSession
 
 SHARED = ROOT.parent / "shared"
 

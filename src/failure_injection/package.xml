@@ -13,5 +13,5 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>ackermann_msgs</exec_depend>
   <exec_depend>minicity_msgs</exec_depend>
-  <exec_depend>minicity_autonomy</exec_depend>
+  <exec_depend>minicity_common</exec_depend>
 </package>

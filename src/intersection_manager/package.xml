@@ -13,6 +13,5 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>minicity_msgs</exec_depend>
-  <exec_depend>minicity_sim</exec_depend>
-  <exec_depend>failure_injection</exec_depend>
+  <exec_depend>minicity_common</exec_depend>
 </package>

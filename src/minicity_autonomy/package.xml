@@ -14,5 +14,6 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>ackermann_msgs</exec_depend>
   <exec_depend>minicity_msgs</exec_depend>
-  <exec_depend>minicity_sim</exec_depend>
+  <exec_depend>minicity_common</exec_depend>
+  <exec_depend>failure_injection</exec_depend>
 </package>

@@ -15,4 +15,5 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ackermann_msgs</exec_depend>
   <exec_depend>minicity_msgs</exec_depend>
+  <exec_depend>minicity_common</exec_depend>
 </package>

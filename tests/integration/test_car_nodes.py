@@ -13,10 +13,10 @@ from std_msgs.msg import Bool, String
 from minicity_autonomy.limits import load_limits
 from minicity_msgs.msg import FailureStatus, LaneLines
 from minicity_msgs.srv import SetFailureMode
-from minicity_ros import TopicProbe
+from minicity_experiments.ros_session import TopicProbe
 from minicity_sim.camera import CameraModel, CameraRenderer
-from minicity_sim.map import load_map
-from minicity_sim.rosutil import ackermann
+from minicity_common.map import load_map
+from minicity_common.rosutil import ackermann
 
 pytestmark = pytest.mark.ros
 NS = "/cartest"

@@ -9,10 +9,10 @@ the overloaded control loops fall behind and the cars weave, which is not what i
 """
 import pytest
 
-from intersection_manager.bagio import read_messages
-from minicity_autonomy.cli_drive_eval import evaluate_bag, read_bag_topics
-from minicity_ros import run_sil_session
-from minicity_sim.map import load_map
+from minicity_learning.bagio import read_messages
+from minicity_experiments.cli_drive_eval import evaluate_bag, read_bag_topics
+from minicity_experiments.ros_session import run_sil_session
+from minicity_common.map import load_map
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -16,11 +16,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from intersection_manager import generate as gen
-from intersection_manager.bagio import read_bag
-from minicity_autonomy.cli_drive_eval import evaluate_bag
-from minicity_ros import run_sil_session
-from minicity_sim.map import load_map
+from minicity_experiments import generate as gen
+from minicity_learning.bagio import read_bag
+from minicity_experiments.cli_drive_eval import evaluate_bag
+from minicity_experiments.ros_session import run_sil_session
+from minicity_common.map import load_map
 from minicity_sim.trajectory_metrics import lateral_offsets
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -27,8 +27,8 @@ def test_short_deploy_eval(tmp_path):
     assert "| FailureNet-LSTM |" in (tmp_path / "deploy.md").read_text()
     assert (tmp_path / "plots" / "timeline_speeding.png").stat().st_size > 10000
 
-    from intersection_manager.deploy_eval import score_session
-    from minicity_sim.map import load_map
+    from minicity_experiments.deploy_eval import score_session
+    from minicity_common.map import load_map
     bag = next(tmp_path.glob("deploy_speeding*.bag"))
     session = score_session(bag, load_map("minicity"), {"lstm": "/intersection/failure_estimates"})
     assert session.modes == {"car1": "nominal", "car2": "speeding"}

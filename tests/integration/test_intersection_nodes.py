@@ -11,9 +11,9 @@ from geometry_msgs.msg import PoseStamped
 from intersection_manager.baselines import ThresholdBaseline
 from minicity_msgs.msg import FailureEstimate, IntersectionWarning, SignalState
 from minicity_msgs.srv import RequestReservation
-from minicity_ros import TopicProbe
-from minicity_sim.map import load_map
-from minicity_sim.rosutil import pose_stamped
+from minicity_experiments.ros_session import TopicProbe
+from minicity_common.map import load_map
+from minicity_common.rosutil import pose_stamped
 
 pytestmark = pytest.mark.ros
 

@@ -7,8 +7,8 @@ import pytest
 import rospy
 from geometry_msgs.msg import PoseStamped
 
-from intersection_manager.bagio import read_pose_streams
-from minicity_sim.rosutil import pose_stamped
+from minicity_learning.bagio import read_pose_streams
+from minicity_common.rosutil import pose_stamped
 
 pytestmark = pytest.mark.ros
 

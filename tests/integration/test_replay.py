@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from intersection_manager.bagio import read_messages, read_pose_streams
+from minicity_learning.bagio import read_messages, read_pose_streams
 from intersection_manager.checkpoint import load_detector
 from intersection_manager.windows import resample, sliding_windows, window_end_indices
 from minicity_msgs.msg import FailureEstimate
-from minicity_ros import TopicProbe, run_sil_session
+from minicity_experiments.ros_session import TopicProbe, run_sil_session
 
 pytestmark = pytest.mark.ros
 

@@ -8,8 +8,8 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import Image
 
-from minicity_ros import TopicProbe
-from minicity_sim.rosutil import ackermann, pose_xyyaw
+from minicity_experiments.ros_session import TopicProbe
+from minicity_common.rosutil import ackermann, pose_xyyaw
 from minicity_sim.vehicle import VehicleParams
 
 pytestmark = pytest.mark.ros

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag1 import Reader, Writer
 
-from intersection_manager.bagio import (
+from minicity_learning.bagio import (
     BagReadError, BagWriter, build_typestore, genmsg_definition, read_bag, read_label_timelines,
     read_messages, read_pose_streams)
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from intersection_manager.batch_city import (BatchCity, CrossingScenario, distance_before_stop_line,
+from minicity_experiments.batch_city import (BatchCity, CrossingScenario, distance_before_stop_line,
                                              footprint_distance, front_bumper)
 
 SHORT = CrossingScenario(time_to_box_s=(8.0, 9.0), offset_range_s=(0.0, 1.0))

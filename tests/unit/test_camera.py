@@ -115,7 +115,7 @@ def test_renderer_variation_is_seeded_and_bounded():
 
 
 def test_renderer_on_the_real_map():
-    from minicity_sim.map import load_map
+    from minicity_common.map import load_map
     city = load_map()
     cam = CameraModel.default()
     renderer = CameraRenderer(cam, city.markings)

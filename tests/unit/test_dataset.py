@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from failure_injection.modes import MODES, mode_index
-from intersection_manager.bagio import BagWriter
-from intersection_manager.dataset import (
+from minicity_learning.bagio import BagWriter
+from minicity_learning.dataset import (
     SPLITS, DatasetParams, build_dataset, load_intersection_filter, load_split, split_runs, Run)
 from intersection_manager.windows import PoseWindowBuffer
 
@@ -101,7 +101,7 @@ def test_windows_near_intersection_are_removed(tmp_path):
 def test_real_map_filter_flags_an_intersection():
     try:
         near = load_intersection_filter("minicity", 0.3)
-        from minicity_sim.map import load_map
+        from minicity_common.map import load_map
         city = load_map("minicity")
     except Exception as exc:  # the map library is another helper's; skip if it is not loadable
         pytest.skip(f"minicity map not loadable: {exc}")
@@ -234,7 +234,7 @@ def test_online_buffer_reproduces_dataset_windows(tmp_path):
 
 
 def test_cli_dataset(tmp_path):
-    import minicity_cli
+    import minicity_experiments.cli as minicity_cli
 
     bag = write_bag(tmp_path / "a.bag", {"car1": "nominal"}, duration=12.0)
     cfg = tmp_path / "cfg.yaml"

@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from failure_injection.modes import MODES
-from intersection_manager import cli_evaluate
-from intersection_manager.evaluation import accuracy_by_class, roc_curve
-from intersection_manager.synthetic import make_synthetic_dataset
-from intersection_manager.training import resolve_config, train_model
+from minicity_learning import cli_evaluate
+from minicity_learning.evaluation import accuracy_by_class, roc_curve
+from minicity_learning.synthetic import make_synthetic_dataset
+from minicity_learning.training import resolve_config, train_model
 
 torch.set_num_threads(1)
 

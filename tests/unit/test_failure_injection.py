@@ -87,7 +87,7 @@ def drive(mode, seconds=40.0, seed=2):
     """One car in the batch SIL; returns what the motion capture saw, as the paper's observer does:
     20 Hz samples of the 100 Hz mocap body pose (x, y, yaw, speed from the poses), lateral offsets
     from the lane centre outside the intersection, events, and the car's driver."""
-    from minicity_autonomy.driver import FleetDriver
+    from minicity_experiments.driver import FleetDriver
     from minicity_sim.mocap import Mocap
     from minicity_sim.world import World
 
@@ -164,8 +164,8 @@ def test_manual_more_speed_variance_than_nominal(nominal_run):
 
 
 def test_runtime_mode_switch_changes_ground_truth():
-    from minicity_autonomy.driver import AutonomyDriver
-    from minicity_sim.map import load_map
+    from minicity_experiments.driver import AutonomyDriver
+    from minicity_common.map import load_map
 
     drv = AutonomyDriver(load_map("minicity"), "nominal", np.random.default_rng(0))
     assert drv.status()["mode"] == "nominal" and not drv.status()["unsafe"]

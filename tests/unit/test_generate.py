@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from failure_injection.modes import MODES
-from intersection_manager import generate as gen
-from intersection_manager.bagio import read_bag, read_messages
+from minicity_experiments import generate as gen
+from minicity_learning.bagio import read_bag, read_messages
 
 SHORT = 15.0 / 60.0     # 15 s runs
 
@@ -146,7 +146,7 @@ def test_camera_in_the_loop_run(tmp_path):
 
 
 def test_end_to_end_dataset_has_all_classes(all_modes, tmp_path):
-    from intersection_manager.dataset import DatasetParams, build_dataset
+    from minicity_learning.dataset import DatasetParams, build_dataset
 
     out, manifest = all_modes
     bags = sorted(str(out / r["bag"]) for r in manifest["runs"])

@@ -8,9 +8,9 @@ centre and speed distributions agree.
 import numpy as np
 import pytest
 
-from intersection_manager import generate as gen
-from intersection_manager.bagio import read_bag
-from minicity_sim.map import load_map
+from minicity_experiments import generate as gen
+from minicity_learning.bagio import read_bag
+from minicity_common.map import load_map
 
 RUN_S = 45.0
 

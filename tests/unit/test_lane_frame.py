@@ -3,7 +3,7 @@ import pytest
 
 from intersection_manager.lane_frame import LaneFrame, ProjectionMemo
 from intersection_manager.preprocessing import Preprocessor, to_lane_frame
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 
 
 @pytest.fixture(scope="module")

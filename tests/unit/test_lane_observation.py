@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from intersection_manager.lane_observation import (DEFAULT_CONFIG, LaneObservationModel, LaneObservationParams,
+from minicity_experiments.lane_observation import (DEFAULT_CONFIG, LaneObservationModel, LaneObservationParams,
                                                    line_error, measure, perturb_line)
 
 

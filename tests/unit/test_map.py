@@ -1,4 +1,4 @@
-"""HD map: loader, derived geometry and queries at hand-checked points (minicity_sim.map)."""
+"""HD map: loader, derived geometry and queries at hand-checked points (minicity_common.map)."""
 import math
 from pathlib import Path
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from minicity_sim.map import default_map_path, load_map
+from minicity_common.map import default_map_path, load_map
 
 # minicity.yaml by hand: lane width 0.36, box half size 1.1 around (0, 0), right-hand traffic.
 # east_to_north leaves the box at (1.1, -0.18) heading east; west_to_south reaches the south stop

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from minicity_sim import cli_plot
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from minicity_sim.plotting import plot_map
 
 

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from intersection_manager.online import OnlineDetector, OnlineDetectorParams, WarningMessage
 from intersection_manager.windows import resample, sliding_windows
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from intersection_manager import markers
 from intersection_manager.online import Estimate
 from intersection_manager.reservations import ReservationManager

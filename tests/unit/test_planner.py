@@ -7,7 +7,7 @@ import pytest
 from minicity_autonomy.planner import (CAR_AHEAD, LOCALIZATION, PERCEPTION, STOP_LINE, Planner, PlannerParams,
                                        centerline_from_lines, extract_lines, load_planner_params, map_lane_lines,
                                        project_on_polyline)
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 
 LANE_W = 0.36
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from intersection_manager.reservations import (
     BEYOND_HORIZON, CONFLICT, FLAGGED_UNSAFE, GREEN, INVALID_REQUEST, RED, UNKNOWN_VEHICLE,
     UNSAFE_BLOCK, WARNING, ReservationManager, ReservationParams, footprint_tiles)

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from intersection_manager import cli_safety_eval as se
-from intersection_manager.batch_city import CrossingScenario
+from minicity_experiments import cli_safety_eval as se
+from minicity_experiments.batch_city import CrossingScenario
 
 
 def test_wilson_interval_reference_values():

@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from minicity_autonomy.driver import AutonomyDriver
+from minicity_experiments.driver import AutonomyDriver
 from minicity_autonomy.planner import (Planner, PolylineNormals, _median, extract_lines, map_lane_lines,
                                        polyline_curvature, polyline_curvature_slice, polyline_gradient,
                                        polyline_normals, project_on_polyline)
-from minicity_sim.map import _PolygonTest, load_map
+from minicity_common.map import _PolygonTest, load_map
 from minicity_sim.mocap import Mocap, MocapParams
 
 

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from intersection_manager.checkpoint import load_detector, read_checkpoint_metadata
-from intersection_manager.synthetic import make_synthetic_dataset
-from intersection_manager.training import load_split, resolve_config, train_model
+from minicity_learning.synthetic import make_synthetic_dataset
+from minicity_learning.training import load_split, resolve_config, train_model
 
 torch.set_num_threads(1)
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from minicity_sim.trajectory_metrics import drive_metrics, intersection_passages
 
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 from minicity_sim.vehicle import VehicleParams
 from minicity_sim.world import World
 

@@ -47,5 +47,5 @@ stopped_travel_m: 0.1
 standing_clear_ticks: 20
 # Intersection whose entrance zones define who gets warnings (map intersection id; null = any). Default I0.
 intersection_id: I0
-# Map name given to minicity_sim.map.load_map. Default minicity.
+# Map name given to minicity_common.map.load_map. Default minicity.
 map_name: minicity

@@ -21,7 +21,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from minicity_autonomy.controller import lookahead_point, to_base_link
+from minicity_common.geometry import lookahead_point, to_base_link
 
 
 @dataclass

@@ -17,7 +17,7 @@ import threading
 import numpy as np
 from scipy.spatial import cKDTree
 
-from minicity_sim.map import load_map
+from minicity_common.map import load_map
 
 HEADING_SCALE = 0.5       # m: a heading difference of 90 deg weighs like 0.7 m of distance
 MEMO_CAPACITY = 1 << 14   # poses remembered (200 vehicles x L = 20 is 4,000)

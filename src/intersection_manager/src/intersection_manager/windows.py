@@ -17,18 +17,7 @@ import math
 from collections import Counter
 
 import numpy as np
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle(angle):
-    """Wrap an angle (scalar or array, rad) to [-pi, pi)."""
-    return (np.asarray(angle) + math.pi) % TWO_PI - math.pi
-
-
-def _wrap_scalar(angle: float) -> float:
-    return (angle + math.pi) % TWO_PI - math.pi
-
+from minicity_common.geometry import wrap_angle, wrap_angle_scalar as _wrap_scalar
 
 def _check_params(rate_hz: float, max_gap_s: float) -> None:
     if not (math.isfinite(rate_hz) and rate_hz > 0):

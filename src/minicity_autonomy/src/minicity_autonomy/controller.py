@@ -11,6 +11,7 @@ import numpy as np
 import yaml
 
 from minicity_autonomy.limits import Limits, clamp_command
+from minicity_common.geometry import lookahead_point, to_base_link  # noqa: F401 (used below and re-exported to tests)
 
 DEFAULT_CONTROLLER_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "controller.yaml")
 
@@ -56,45 +57,6 @@ def load_controller_params(path: str = None) -> ControllerParams:
     with open(path) as f:
         values = yaml.safe_load(f) or {}
     return controller_params_from_dict(values, source=path)
-
-
-def to_base_link(points, pose) -> np.ndarray:
-    """World points [N,2] -> base_link of a car at pose (x, y, yaw)."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    d = np.asarray(points, dtype=float) - (x, y)
-    return np.column_stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]))
-
-
-def lookahead_point(path_bl: np.ndarray, lookahead: float) -> np.ndarray:
-    """Point on a base_link polyline ``lookahead`` metres from the origin, ahead of the car.
-
-    Starts from the path point closest to the car and walks forward to the first segment crossing
-    the lookahead circle; past the path's end it extrapolates the last segment.
-    """
-    if len(path_bl) == 1:
-        return path_bl[0]
-    dist = np.hypot(path_bl[:, 0], path_bl[:, 1])
-    start = int(np.argmin(dist))
-    for i in range(start, len(path_bl) - 1):
-        if dist[i + 1] >= lookahead:
-            p, q = path_bl[i], path_bl[i + 1]
-            if dist[i] >= lookahead:
-                return p
-            # solve |p + u (q - p)| = lookahead for u in [0, 1]
-            d = q - p
-            a, b, c = d @ d, 2 * p @ d, p @ p - lookahead**2
-            u = (-b + math.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a) if a > 0 else 0.0
-            return p + min(max(u, 0.0), 1.0) * d
-    p, q = path_bl[-2], path_bl[-1]
-    d = q - p
-    norm = float(np.hypot(*d))
-    if norm < 1e-9:
-        return q
-    # extend the last segment until it reaches the lookahead circle
-    b, c = 2 * q @ d / norm, q @ q - lookahead**2
-    u = (-b + math.sqrt(max(b * b - 4 * c, 0.0))) / 2
-    return q + max(u, 0.0) * d / norm
 
 
 @dataclass

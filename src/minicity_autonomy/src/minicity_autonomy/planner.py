@@ -392,7 +392,7 @@ def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, latera
 # the planner
 # ------------------------------------------------------------------------------------------------
 class Planner:
-    """Route + path + speed planner for one car over a :class:`minicity_sim.map.CityMap`."""
+    """Route + path + speed planner for one car over a :class:`minicity_common.map.CityMap`."""
 
     def __init__(self, city_map, params: PlannerParams = None, rng: np.random.Generator = None, route=None):
         self.map = city_map

@@ -28,8 +28,8 @@ def _load_xy(path: Path) -> np.ndarray:
 
 
 def run(args) -> int:
-    from .map import load_map
-    from .plotting import plot_map
+    from minicity_common.map import load_map
+    from minicity_sim.plotting import plot_map
 
     try:
         city_map = load_map(args.map)

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import load_params_yaml
+from minicity_common.params import load_params_yaml
+from minicity_common.geometry import quaternion_from_yaw as yaw_to_quaternion, yaw_from_quaternion as quaternion_to_yaw
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 
@@ -53,16 +54,6 @@ class MocapParams:
 
     def topic(self, car: str) -> str:
         return self.topic_template.format(car=car)
-
-
-def yaw_to_quaternion(yaw):
-    """(x, y, z, w) of a rotation by yaw about z (works on arrays)."""
-    yaw = np.asarray(yaw, float)
-    return np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)
-
-
-def quaternion_to_yaw(x, y, z, w):
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 class Mocap:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import load_params_yaml
+from minicity_common.params import load_params_yaml
 
 log = logging.getLogger(__name__)
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .map import CityMap, load_map
-from .vehicle import Fleet, VehicleParams, colliding_pairs
+from minicity_common.map import CityMap, load_map
+from minicity_sim.vehicle import Fleet, VehicleParams, colliding_pairs
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,7 @@
+cmake_minimum_required(VERSION 3.0.2)
+project(minicity_common)
+
+find_package(catkin REQUIRED)
+catkin_python_setup()
+catkin_package()
+install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

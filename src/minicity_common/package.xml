@@ -1,0 +1,14 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>minicity_common</name>
+  <version>0.1.0</version>
+  <description>Shared foundation of the MiniCity stack: HD map, geometry, parameter loading, the ROS adapter.</description>
+  <maintainer email="minicity-dev@mit.edu">MiniCity FailureNet team</maintainer>
+  <license>MIT</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+  <buildtool_depend condition="$ROS_PYTHON_VERSION == 3">python3-setuptools</buildtool_depend>
+  <exec_depend>rospy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>ackermann_msgs</exec_depend>
+</package>

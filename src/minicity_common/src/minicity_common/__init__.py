@@ -1,0 +1,1 @@
+"""Shared foundation of the MiniCity stack: HD map, geometry, parameter loading, the ROS adapter."""

@@ -1,0 +1,715 @@
+"""HD map of the MiniCity: roads, lanes, markings, intersections and the route graph.
+
+The map is data (``config/maps/<name>.yaml``): roads are centre lines built from straight and arc
+segments that start and end at intersection arms (or at explicit poses), each with up to one lane
+per direction (right-hand traffic). The loader derives everything else: sampled lane centre lines,
+turn paths through each intersection box, painted markings, stop lines, entrance zones and the
+successor graph. All coordinates are in the ``world`` frame, metres and radians (REP-103).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.spatial import cKDTree
+from minicity_common.geometry import wrap_angle
+
+MAPS_DIR = Path(__file__).resolve().parents[2] / "config" / "maps"
+TURNS = ("left", "straight", "right")
+
+
+def default_map_path(name: str = "minicity") -> Path:
+    """Path of the packaged map ``config/maps/<name>.yaml``."""
+    return MAPS_DIR / f"{name}.yaml"
+
+
+# --------------------------------------------------------------------------------------------
+# data classes
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Lane:
+    id: str
+    centerline: np.ndarray            # [N,2] world m, sampled every ~sample_step
+    headings: np.ndarray              # [N] rad, direction of travel
+    s: np.ndarray                     # [N] arc length from the lane start, m
+    width: float                      # m
+    successors: list = field(default_factory=list)
+    predecessors: list = field(default_factory=list)
+    kind: str = "road"                # "road" | "turn"
+    turn: str | None = None           # "left" | "straight" | "right" for turn lanes
+    intersection_id: str | None = None
+    speed_limit: float = 0.3          # m/s
+    road_id: str | None = None
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+
+@dataclass
+class Marking:
+    kind: str                         # "white" | "yellow" | "stop"
+    points: np.ndarray                # [N,2] world m
+    width_m: float = 0.05
+    dashed: bool = False
+
+
+@dataclass
+class Approach:
+    lane_id: str                      # the road lane that ends at the stop line
+    arm: str                          # name of the intersection arm it comes from
+    stop_line: np.ndarray             # [2,2] world m, across the approach lane
+    entrance_zone: np.ndarray         # [K,2] polygon over the last entrance_length before the stop line
+    turns: dict = field(default_factory=dict)        # turn -> turn-lane id
+    exit_lanes: dict = field(default_factory=dict)   # turn -> road lane id leaving the box
+
+
+@dataclass
+class Intersection:
+    id: str
+    center: np.ndarray                # [2]
+    box: np.ndarray                   # [K,2] polygon of the paved box (rounded corners)
+    half_size: float
+    entrance_length: float
+    arms: dict                        # arm name -> outward heading, rad
+    approaches: list = field(default_factory=list)
+
+    def approach(self, lane_id: str) -> Approach:
+        for a in self.approaches:
+            if a.lane_id == lane_id:
+                return a
+        raise KeyError(f"intersection {self.id!r} has no approach lane {lane_id!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# geometry helpers
+# --------------------------------------------------------------------------------------------
+class _PolygonTest:
+    """Even-odd ray casting against one polygon with its edges precomputed."""
+
+    def __init__(self, poly):
+        poly = np.asarray(poly, float)
+        self.poly = poly
+        self.x0, self.y0 = poly[:, 0], poly[:, 1]
+        x1, y1 = np.roll(self.x0, -1), np.roll(self.y0, -1)
+        dy = y1 - self.y0
+        self.y1 = y1
+        self.slope = np.divide(x1 - self.x0, dy, out=np.zeros_like(dy), where=dy != 0)
+        self.lo, self.hi = poly.min(axis=0), poly.max(axis=0)
+
+    def __call__(self, xy):
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        out = np.zeros(len(xy), bool)
+        cand = np.flatnonzero((xy[:, 0] >= self.lo[0]) & (xy[:, 0] <= self.hi[0])
+                              & (xy[:, 1] >= self.lo[1]) & (xy[:, 1] <= self.hi[1]))
+        if len(cand):
+            x, y = xy[cand, 0:1], xy[cand, 1:2]
+            crosses = (self.y0 > y) != (self.y1 > y)
+            x_at = self.x0 + (y - self.y0) * self.slope
+            out[cand] = np.count_nonzero(crosses & (x < x_at), axis=1) % 2 == 1
+        return out
+
+
+def points_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd ray casting, vectorised over points: bool[N] for xy [N,2] in polygon [K,2]."""
+    return _PolygonTest(poly)(xy)
+
+
+def distance_to_polyline(xy: np.ndarray, poly: np.ndarray, closed: bool = True) -> np.ndarray:
+    """Euclidean distance of each point [N,2] to the polyline/polygon boundary [K,2]."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    a = poly
+    b = np.roll(poly, -1, axis=0) if closed else poly[1:]
+    a = a if closed else poly[:-1]
+    ab = b - a
+    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    ap = xy[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("nkj,kj->nk", ap, ab) / ab2, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(xy[:, None, :] - closest, axis=2), axis=1)
+
+
+def _resample(points: np.ndarray, headings: np.ndarray, step: float):
+    """Resample a polyline (with unwrapped headings) uniformly in arc length."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    keep = np.concatenate([[True], seg > 1e-9])
+    points, headings = points[keep], np.unwrap(headings[keep])
+    s_raw = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    n = max(2, int(math.ceil(s_raw[-1] / step)) + 1)
+    s = np.linspace(0.0, s_raw[-1], n)
+    pts = np.column_stack([np.interp(s, s_raw, points[:, 0]), np.interp(s, s_raw, points[:, 1])])
+    return pts, wrap_angle(np.interp(s, s_raw, headings)), s
+
+
+def _offset(points: np.ndarray, headings: np.ndarray, d: float) -> np.ndarray:
+    """Offset a curve by d to the left of its headings."""
+    return points + d * np.column_stack([-np.sin(headings), np.cos(headings)])
+
+
+def _bezier_turn(p0, h0, p1, h1, n: int = 200):
+    """Cubic Bezier from pose (p0, h0) to (p1, h1); exact circle-like for arcs, a line if straight.
+
+    The control length 4/3 tan(theta/4) r is the standard best circular-arc approximation, so a
+    90 degree turn follows the quarter circle to within 0.03 % of its radius.
+    """
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    chord = float(np.linalg.norm(p1 - p0))
+    theta = abs(float(wrap_angle(h1 - h0)))
+    if theta < 1e-6:
+        k = chord / 3.0
+    else:
+        r = chord / (2.0 * math.sin(theta / 2.0))
+        k = 4.0 / 3.0 * math.tan(theta / 4.0) * r
+    c0 = p0 + k * np.array([math.cos(h0), math.sin(h0)])
+    c1 = p1 - k * np.array([math.cos(h1), math.sin(h1)])
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    pts = (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c0 + 3 * (1 - t) * t ** 2 * c1 + t ** 3 * p1
+    der = 3 * (1 - t) ** 2 * (c0 - p0) + 6 * (1 - t) * t * (c1 - c0) + 3 * t ** 2 * (p1 - c1)
+    return pts, np.arctan2(der[:, 1], der[:, 0])
+
+
+def _strip_polygon(points: np.ndarray, headings: np.ndarray, half_width: float) -> np.ndarray:
+    left = _offset(points, headings, half_width)
+    right = _offset(points, headings, -half_width)
+    return np.vstack([right, left[::-1]])
+
+
+# --------------------------------------------------------------------------------------------
+# yaml parsing with errors that name the file and the key
+# --------------------------------------------------------------------------------------------
+class _Spec:
+    def __init__(self, path):
+        self.path = str(path)
+
+    def err(self, where, msg):
+        return ValueError(f"{self.path}: {where}: {msg}")
+
+    def get(self, d, key, where, types, default=...):
+        if not isinstance(d, dict):
+            raise self.err(where, f"expected a mapping, got {type(d).__name__}")
+        if key not in d:
+            if default is ...:
+                raise self.err(where, f"missing key {key!r}")
+            return default
+        val = d[key]
+        if isinstance(val, bool) or not isinstance(val, types):
+            names = types.__name__ if isinstance(types, type) else "/".join(t.__name__ for t in types)
+            raise self.err(where, f"key {key!r} must be {names}, got {val!r}")
+        return val
+
+    def num(self, d, key, where, default=..., positive=False):
+        val = self.get(d, key, where, (int, float), default)
+        if val is not None and not math.isfinite(val):
+            raise self.err(where, f"key {key!r} must be finite, got {val!r}")
+        if positive and val is not None and val <= 0:
+            raise self.err(where, f"key {key!r} must be > 0, got {val!r}")
+        return None if val is None else float(val)
+
+    def vec(self, d, key, where, n):
+        val = self.get(d, key, where, list)
+        if len(val) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in val):
+            raise self.err(where, f"key {key!r} must be a list of {n} numbers, got {val!r}")
+        return [float(v) for v in val]
+
+
+# --------------------------------------------------------------------------------------------
+# the map
+# --------------------------------------------------------------------------------------------
+class CityMap:
+    """A loaded HD map with geometric queries. Build with :func:`load_map`."""
+
+    def __init__(self, name, lane_width, lanes, markings, intersections, source=None,
+                 sample_step=0.02):
+        self.name = name
+        self.lane_width = float(lane_width)
+        self.lanes: dict[str, Lane] = lanes
+        self.markings: list[Marking] = markings
+        self.intersections: dict[str, Intersection] = intersections
+        self.source = source
+        self.sample_step = sample_step
+        self._index()
+
+    # ---- precomputed lookup tables -----------------------------------------------------------
+    def _index(self):
+        self.lane_ids = list(self.lanes)
+        pts, idx, hd = [], [], []
+        for i, lid in enumerate(self.lane_ids):
+            lane = self.lanes[lid]
+            pts.append(lane.centerline)
+            idx.append(np.full(len(lane.s), i))
+            hd.append(lane.headings)
+        self._pts = np.vstack(pts)
+        self._pt_lane = np.concatenate(idx)
+        self._pt_heading = np.concatenate(hd)
+        road = np.array([self.lanes[self.lane_ids[i]].kind == "road" for i in self._pt_lane])
+        self._road_pts = self._pts[road]
+        self._road_half_width = np.array([self.lanes[self.lane_ids[i]].width / 2
+                                          for i in self._pt_lane[road]])
+        self._road_tree = cKDTree(self._road_pts)
+        self._approach_of_lane = {a.lane_id: (iid, a) for iid, it in self.intersections.items()
+                                  for a in it.approaches}
+        self._boxes = [(iid, it.box, it.box.min(axis=0), it.box.max(axis=0))
+                       for iid, it in self.intersections.items()]
+        self._box_tests = [(iid, _PolygonTest(it.box)) for iid, it in self.intersections.items()]
+        self._zone_tests = [(iid, a.lane_id, _PolygonTest(a.entrance_zone))
+                            for iid, it in self.intersections.items() for a in it.approaches]
+        self._seg_cache = {}
+
+    def __repr__(self):
+        return (f"CityMap({self.name!r}, {len(self.lanes)} lanes, "
+                f"{len(self.intersections)} intersections)")
+
+    def _lane(self, lane_id) -> Lane:
+        try:
+            return self.lanes[lane_id]
+        except KeyError:
+            raise KeyError(f"map {self.name!r} has no lane {lane_id!r}") from None
+
+    # ---- lane-relative coordinates ------------------------------------------------------------
+    def _segments(self, lane: Lane):
+        """Cached per-lane segment arrays (ax, ay, abx, aby, |ab|^2) for :meth:`_project`."""
+        seg = self._seg_cache.get(lane.id)
+        if seg is None or seg[0] is not lane.centerline:
+            p = lane.centerline
+            ab = np.diff(p, axis=0)
+            seg_len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+            seg = (p, np.ascontiguousarray(p[:-1, 0]), np.ascontiguousarray(p[:-1, 1]),
+                   np.ascontiguousarray(ab[:, 0]), np.ascontiguousarray(ab[:, 1]), seg_len2)
+            self._seg_cache[lane.id] = seg
+        return seg
+
+    def _project(self, lane: Lane, x, y):
+        """Project a point on a lane's polyline: (s, d, segment index)."""
+        _, ax, ay, abx, aby, seg_len2 = self._segments(lane)
+        x, y = float(x), float(y)
+        rx, ry = x - ax, y - ay
+        t = np.minimum(np.maximum((rx * abx + ry * aby) / seg_len2, 0.0), 1.0)
+        dx, dy = x - (ax + t * abx), y - (ay + t * aby)
+        i = int(np.argmin(dx * dx + dy * dy))
+        seg_len = math.sqrt(seg_len2[i])
+        tx, ty = abx[i] / seg_len, aby[i] / seg_len
+        rx, ry = x - ax[i], y - ay[i]
+        along = rx * tx + ry * ty
+        # beyond the ends, extrapolate along the end tangent so s stays continuous
+        if i == 0 and along < 0:
+            s = along
+        elif i == len(abx) - 1 and along > seg_len:
+            s = lane.s[i] + along
+        else:
+            s = lane.s[i] + t[i] * seg_len
+        d = tx * ry - ty * rx
+        return float(s), float(d), i
+
+    def frenet(self, lane_id: str, x: float, y: float):
+        """Station s (m from the lane start) and lateral offset d (m, + left) of (x, y)."""
+        s, d, _ = self._project(self._lane(lane_id), x, y)
+        return s, d
+
+    def pose_at(self, lane_id: str, s: float, d: float = 0.0):
+        """World pose (x, y, heading) at station s and lateral offset d (+ left) of a lane."""
+        lane = self._lane(lane_id)
+        if s <= 0.0 or s >= lane.length:
+            i = 0 if s <= 0.0 else len(lane.s) - 1
+            h = float(lane.headings[i])
+            ds = s - lane.s[i]
+            x = lane.centerline[i, 0] + ds * math.cos(h)
+            y = lane.centerline[i, 1] + ds * math.sin(h)
+        else:
+            x = float(np.interp(s, lane.s, lane.centerline[:, 0]))
+            y = float(np.interp(s, lane.s, lane.centerline[:, 1]))
+            i = int(np.searchsorted(lane.s, s)) - 1
+            f = (s - lane.s[i]) / (lane.s[i + 1] - lane.s[i])
+            h0 = lane.headings[i]
+            h = float(wrap_angle(h0 + f * wrap_angle(lane.headings[i + 1] - h0)))
+        return float(x - d * math.sin(h)), float(y + d * math.cos(h)), h
+
+    def nearest_lane(self, x: float, y: float, heading: float | None = None,
+                     heading_weight: float = 0.5):
+        """(lane_id, s, d) of the lane closest to (x, y).
+
+        With ``heading`` (rad), lanes are ranked by distance + heading_weight [m/rad] * heading
+        error, which picks the right lane where opposite lanes or turn paths overlap.
+        """
+        dist = np.hypot(self._pts[:, 0] - x, self._pts[:, 1] - y)
+        cost = dist
+        if heading is not None:
+            cost = dist + heading_weight * np.abs(wrap_angle(self._pt_heading - heading))
+        lid = self.lane_ids[int(self._pt_lane[int(np.argmin(cost))])]
+        s, d = self.frenet(lid, x, y)
+        return lid, s, d
+
+    # ---- intersections ------------------------------------------------------------------------
+    def in_intersection(self, x: float, y: float):
+        """Id of the intersection box containing (x, y), or None."""
+        for iid, test in self._box_tests:
+            # bounding-box reject first (the test does the same check, with more overhead)
+            if test.lo[0] <= x <= test.hi[0] and test.lo[1] <= y <= test.hi[1] and test([[x, y]])[0]:
+                return iid
+        return None
+
+    def in_intersection_many(self, xy) -> np.ndarray:
+        """bool[N]: is each point [N,2] inside any intersection box."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        out = np.zeros(len(xy), bool)
+        for _, test in self._box_tests:
+            out |= test(xy)
+        return out
+
+    def near_intersection_many(self, xy, margin_m: float) -> np.ndarray:
+        """bool[N]: inside any intersection box grown by margin_m (m)."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        out = self.in_intersection_many(xy)
+        for _, box, lo, hi in self._boxes:
+            cand = ~out & np.all((xy >= lo - margin_m) & (xy <= hi + margin_m), axis=1)
+            if np.any(cand):
+                out[cand] = distance_to_polyline(xy[cand], box) <= margin_m
+        return out
+
+    def entrance_zone_of(self, x: float, y: float):
+        """(intersection_id, approach_lane_id) whose entrance zone contains (x, y), or None."""
+        for iid, lane_id, test in self._zone_tests:
+            if test.lo[0] <= x <= test.hi[0] and test.lo[1] <= y <= test.hi[1] and test([[x, y]])[0]:
+                return iid, lane_id
+        return None
+
+    def distance_to_stop_line(self, lane_id: str, s: float) -> float:
+        """Distance (m) along the route from station s of a lane to the next stop line.
+
+        Follows a lane's single successor when the lane itself has no stop line; inf if no stop
+        line is reachable without a route choice (or the lane is inside an intersection).
+        """
+        lane = self._lane(lane_id)
+        dist = lane.length - s
+        seen = set()
+        while lane.id not in self._approach_of_lane:
+            if lane.kind != "road" or len(lane.successors) != 1 or lane.id in seen:
+                return math.inf
+            seen.add(lane.id)
+            lane = self.lanes[lane.successors[0]]
+            dist += lane.length
+        return float(dist)
+
+    # ---- drivable area -----------------------------------------------------------------------
+    def on_road_many(self, xy, margin_m: float = 0.0) -> np.ndarray:
+        """bool[N]: inside any road lane (|d| <= width/2 + margin) or intersection box."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        dist, idx = self._road_tree.query(xy)
+        out = dist <= self._road_half_width[idx] + margin_m
+        if not out.all():
+            rest = np.flatnonzero(~out)
+            pts = xy[rest]
+            for _, test in self._box_tests:
+                cand = np.flatnonzero(np.all((pts >= test.lo - margin_m) & (pts <= test.hi + margin_m),
+                                             axis=1))
+                if len(cand) == 0:
+                    continue
+                inside = test(pts[cand])
+                if margin_m > 0 and not inside.all():
+                    near = ~inside
+                    inside[near] = distance_to_polyline(pts[cand[near]], test.poly) <= margin_m
+                out[rest[cand]] |= inside
+        return out
+
+    def on_road(self, x: float, y: float, margin_m: float = 0.0) -> bool:
+        """Is (x, y) inside any lane's drivable area or intersection box."""
+        return bool(self.on_road_many([[x, y]], margin_m)[0])
+
+    # ---- routes -------------------------------------------------------------------------------
+    def random_route(self, rng, start_lane: str, n_lanes: int) -> list:
+        """A random walk of n_lanes lanes through the successor graph starting with start_lane."""
+        route = [self._lane(start_lane).id]
+        while len(route) < n_lanes:
+            succ = self.lanes[route[-1]].successors
+            if not succ:
+                break
+            route.append(succ[int(rng.integers(len(succ)))])
+        return route
+
+    def road_lane_ids(self) -> list:
+        return [lid for lid, lane in self.lanes.items() if lane.kind == "road"]
+
+    def spawn_poses(self, n: int, rng=None, min_gap_m: float = 0.8) -> list:
+        """n start poses (lane_id, s) spread evenly over all road lanes (random phase with rng).
+
+        Poses keep at least min_gap_m (m) from the lane ends so a car never starts on a stop line
+        or inside a box.
+        """
+        ids = self.road_lane_ids()
+        usable = np.array([max(self.lanes[i].length - 2 * min_gap_m, 0.0) for i in ids])
+        total = float(usable.sum())
+        if n <= 0:
+            return []
+        if total <= 0:
+            raise ValueError(f"map {self.name!r}: lanes too short to spawn cars")
+        phase = float(rng.random()) if rng is not None else 0.5
+        targets = (np.arange(n) + phase) * total / n
+        edges = np.concatenate([[0.0], np.cumsum(usable)])
+        out = []
+        for t in targets:
+            k = int(np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(ids) - 1))
+            out.append((ids[k], float(min_gap_m + t - edges[k])))
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# loader
+# --------------------------------------------------------------------------------------------
+def _resolve(path_or_name) -> Path:
+    p = Path(path_or_name)
+    if p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
+        path = p.expanduser()
+    else:
+        path = default_map_path(str(path_or_name))
+    if not path.is_file():
+        avail = ", ".join(sorted(q.stem for q in MAPS_DIR.glob("*.yaml"))) or "none"
+        raise FileNotFoundError(f"map file not found: {path} (packaged maps: {avail})")
+    return path
+
+
+def load_map(path_or_name: str = "minicity") -> CityMap:
+    """Load a map yaml; a bare name such as "minicity" means config/maps/<name>.yaml."""
+    path = _resolve(path_or_name)
+    spec = _Spec(path)
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid yaml: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: expected a mapping at the top level")
+    return _build(doc, spec)
+
+
+def _build(doc, spec: _Spec) -> CityMap:
+    name = spec.get(doc, "name", "top level", str)
+    lw = spec.num(doc, "lane_width", "top level", positive=True)
+    step = spec.num(doc, "sample_step", "top level", 0.02, positive=True)
+    vmax_default = spec.num(doc, "speed_limit", "top level", 0.5, positive=True)
+    tol = spec.num(doc, "connect_tolerance", "top level", 0.03, positive=True)
+    line_w = spec.num(doc, "line_width", "top level", 0.05, positive=True)
+
+    # intersections: arms are the places roads attach to
+    intersections = {}
+    arm_pose = {}       # (iid, arm) -> (edge centre point, outward heading)
+    for k, it in enumerate(spec.get(doc, "intersections", "top level", list, [])):
+        where = f"intersections[{k}]"
+        iid = spec.get(it, "id", where, str)
+        where = f"intersection {iid!r}"
+        if iid in intersections:
+            raise spec.err(where, "duplicate intersection id")
+        center = np.array(spec.vec(it, "center", where, 2))
+        half = spec.num(it, "half_size", where, positive=True)
+        entr = spec.num(it, "entrance_length", where, 1.5, positive=True)
+        arms_deg = spec.get(it, "arms", where, dict)
+        if len(arms_deg) < 2:
+            raise spec.err(where, "needs at least 2 arms")
+        arms = {}
+        for arm, deg in arms_deg.items():
+            if isinstance(deg, bool) or not isinstance(deg, (int, float)):
+                raise spec.err(where, f"arm {arm!r}: heading must be a number (deg), got {deg!r}")
+            arms[str(arm)] = float(wrap_angle(math.radians(deg)))
+            h = arms[str(arm)]
+            arm_pose[(iid, str(arm))] = (center + half * np.array([math.cos(h), math.sin(h)]), h)
+        if half <= lw:
+            raise spec.err(where, f"half_size {half} m must exceed the road half width {lw} m")
+        intersections[iid] = Intersection(iid, center, np.zeros((0, 2)), half, entr, arms)
+
+    # roads -> lanes
+    lanes: dict[str, Lane] = {}
+    markings: list[Marking] = []
+    explicit_succ = {}     # lane id -> list from yaml
+    lane_end_arm = {}      # lane id -> (iid, arm) where the lane reaches a stop line
+    lane_start_arm = {}    # lane id -> (iid, arm) where the lane leaves a box
+    roads = spec.get(doc, "roads", "top level", list)
+    if not roads:
+        raise spec.err("top level", "key 'roads' is empty")
+    road_ids = set()
+    for k, rd in enumerate(roads):
+        rid = spec.get(rd, "id", f"roads[{k}]", str)
+        where = f"road {rid!r}"
+        if rid in road_ids:
+            raise spec.err(where, "duplicate road id")
+        road_ids.add(rid)
+        vmax = spec.num(rd, "speed_limit", where, vmax_default, positive=True)
+        start = spec.get(rd, "start", where, dict)
+        start_arm = None
+        if "intersection" in start:
+            key = (spec.get(start, "intersection", where + " start", str),
+                   spec.get(start, "arm", where + " start", str))
+            if key not in arm_pose:
+                raise spec.err(where, f"start refers to unknown intersection arm {key[0]}/{key[1]}")
+            p, h = arm_pose[key]
+            start_arm = key
+        else:
+            x, y, hdeg = spec.vec(start, "pose", where + " start", 3)
+            p, h = np.array([x, y]), math.radians(hdeg)
+        pts, hds = [np.array(p, float)], [h]
+        segs = spec.get(rd, "segments", where, list)
+        if not segs:
+            raise spec.err(where, "key 'segments' is empty")
+        for j, sg in enumerate(segs):
+            swhere = f"{where} segments[{j}]"
+            if not isinstance(sg, dict):
+                raise spec.err(swhere, f"expected a mapping, got {sg!r}")
+            x0, y0, h0 = pts[-1][0], pts[-1][1], hds[-1]
+            if "straight" in sg:
+                length = spec.num(sg, "straight", swhere, positive=True)
+                n = max(2, int(math.ceil(length / (step / 2))))
+                u = np.linspace(0, length, n)[1:]
+                pts.extend(np.column_stack([x0 + u * math.cos(h0), y0 + u * math.sin(h0)]))
+                hds.extend([h0] * len(u))
+            elif "arc" in sg:
+                ang = math.radians(spec.num(sg, "arc", swhere))
+                r = spec.num(sg, "radius", swhere, positive=True)
+                if r <= lw:
+                    raise spec.err(swhere, f"radius {r} m must exceed the road half width {lw} m")
+                n = max(3, int(math.ceil(abs(ang) * r / (step / 2))))
+                a = np.linspace(0, ang, n)[1:]
+                sign = 1.0 if ang > 0 else -1.0
+                cx, cy = x0 - sign * r * math.sin(h0), y0 + sign * r * math.cos(h0)
+                hh = h0 + a
+                pts.extend(np.column_stack([cx + sign * r * np.sin(hh), cy - sign * r * np.cos(hh)]))
+                hds.extend(hh)
+            else:
+                raise spec.err(swhere, "needs key 'straight' (m) or 'arc' (deg, + left) with 'radius' (m)")
+        pts, hds = np.vstack(pts), np.array(hds)
+        end_arm = None
+        if "end" in rd:
+            end = spec.get(rd, "end", where, dict)
+            key = (spec.get(end, "intersection", where + " end", str),
+                   spec.get(end, "arm", where + " end", str))
+            if key not in arm_pose:
+                raise spec.err(where, f"end refers to unknown intersection arm {key[0]}/{key[1]}")
+            ep, eh = arm_pose[key]
+            gap = float(np.linalg.norm(pts[-1] - ep))
+            herr = abs(float(wrap_angle(hds[-1] - (eh + math.pi))))
+            if gap > tol or herr > 0.05:
+                raise spec.err(where, f"segments end at ({pts[-1][0]:.3f}, {pts[-1][1]:.3f}) heading "
+                               f"{math.degrees(hds[-1]):.1f} deg, but arm {key[0]}/{key[1]} is at "
+                               f"({ep[0]:.3f}, {ep[1]:.3f}) heading inward "
+                               f"{math.degrees(eh + math.pi):.1f} deg (gap {gap:.3f} m, "
+                               f"tolerance {tol} m)")
+            end_arm = key
+        centre, centre_h, _ = _resample(pts, hds, step)
+
+        # markings of the road: outer white lines and yellow centre line
+        lanes_spec = spec.get(rd, "lanes", where, dict)
+        unknown = set(lanes_spec) - {"forward", "backward"}
+        if unknown or not lanes_spec:
+            raise spec.err(where, f"'lanes' needs keys forward and/or backward, got {sorted(lanes_spec)}")
+        two_way = len(lanes_spec) == 2
+        if two_way:
+            markings.append(Marking("yellow", centre, line_w, bool(rd.get("dashed_centre", False))))
+            markings.append(Marking("white", _offset(centre, centre_h, -lw), line_w))
+            markings.append(Marking("white", _offset(centre, centre_h, lw), line_w))
+        for direction, lsp in lanes_spec.items():
+            lwhere = f"{where} lane {direction}"
+            lid = spec.get(lsp, "id", lwhere, str)
+            if lid in lanes:
+                raise spec.err(f"lane {lid!r}", "duplicate lane id")
+            if direction == "forward":
+                cl = _offset(centre, centre_h, -lw / 2 if two_way else 0.0)
+                ch = centre_h
+                s_arm, e_arm = start_arm, end_arm
+            else:
+                cl = _offset(centre, centre_h, lw / 2 if two_way else 0.0)[::-1]
+                ch = wrap_angle(centre_h[::-1] + math.pi)
+                s_arm, e_arm = end_arm, start_arm
+            if not two_way:
+                markings.append(Marking("white", _offset(cl, ch, -lw / 2), line_w))
+                markings.append(Marking("white", _offset(cl, ch, lw / 2), line_w))
+            cl, ch, s = _resample(cl, ch, step)
+            lanes[lid] = Lane(lid, cl, ch, s, lw, kind="road",
+                              speed_limit=spec.num(lsp, "speed_limit", lwhere, vmax, positive=True),
+                              road_id=rid)
+            succ = spec.get(lsp, "successors", lwhere, list, [])
+            if not all(isinstance(q, str) for q in succ):
+                raise spec.err(f"lane {lid!r}", f"successors must be lane ids (strings), got {succ!r}")
+            explicit_succ[lid] = list(succ)
+            if e_arm:
+                lane_end_arm[lid] = e_arm
+            if s_arm:
+                lane_start_arm[lid] = s_arm
+
+    # intersection boxes, turn lanes, stop lines, entrance zones
+    for iid, it in intersections.items():
+        order = sorted(it.arms, key=lambda a: it.arms[a])
+        box, corner_curves = [], []
+        for i, arm in enumerate(order):
+            p, h = arm_pose[(iid, arm)]
+            nxt = order[(i + 1) % len(order)]
+            q, g = arm_pose[(iid, nxt)]
+            right_edge = _offset(p[None], np.array([h]), -lw)[0]
+            left_edge = _offset(p[None], np.array([h]), lw)[0]
+            next_right = _offset(q[None], np.array([g]), -lw)[0]
+            curve, _ = _bezier_turn(left_edge, h + math.pi, next_right, g, n=40)
+            box.extend([right_edge, left_edge])
+            box.extend(curve[1:-1])
+            corner_curves.append(curve)
+        it.box = np.array(box)
+        for curve in corner_curves:
+            markings.append(Marking("white", curve, line_w))
+        approach_lanes = [l for l, a in lane_end_arm.items() if a[0] == iid]
+        exit_lanes = [l for l, a in lane_start_arm.items() if a[0] == iid]
+        for al in sorted(approach_lanes, key=lambda l: order.index(lane_end_arm[l][1])):
+            a_lane = lanes[al]
+            arm = lane_end_arm[al][1]
+            end_p, end_h = a_lane.centerline[-1], float(a_lane.headings[-1])
+            stop = np.array([_offset(end_p[None], np.array([end_h]), lw / 2)[0],
+                             _offset(end_p[None], np.array([end_h]), -lw / 2)[0]])
+            markings.append(Marking("stop", stop, line_w))
+            zone_mask = a_lane.s >= a_lane.length - it.entrance_length
+            zone = _strip_polygon(a_lane.centerline[zone_mask], a_lane.headings[zone_mask], lw / 2)
+            ap = Approach(al, arm, stop, zone)
+            candidates = []
+            for el in exit_lanes:
+                if lane_start_arm[el][1] == arm:
+                    continue
+                e_lane = lanes[el]
+                dh = float(wrap_angle(e_lane.headings[0] - end_h))
+                turn = ("straight" if abs(dh) < math.pi / 4 else
+                        "left" if math.pi / 4 <= dh <= 3 * math.pi / 4 else
+                        "right" if -3 * math.pi / 4 <= dh <= -math.pi / 4 else None)
+                if turn is not None:
+                    candidates.append((TURNS.index(turn), turn, el))
+            for _, turn, el in sorted(candidates):
+                if turn in ap.turns:
+                    continue
+                e_lane = lanes[el]
+                tp, th = _bezier_turn(end_p, end_h, e_lane.centerline[0], float(e_lane.headings[0]))
+                tp, th, ts = _resample(tp, th, step)
+                tid = f"{iid}.{arm}.{turn}"
+                lanes[tid] = Lane(tid, tp, th, ts, lw, successors=[el], predecessors=[al],
+                                  kind="turn", turn=turn, intersection_id=iid,
+                                  speed_limit=min(a_lane.speed_limit, e_lane.speed_limit))
+                ap.turns[turn] = tid
+                ap.exit_lanes[turn] = el
+                a_lane.successors.append(tid)
+            it.approaches.append(ap)
+
+    # explicit successors between road lanes, then predecessors, then connectivity checks
+    for lid, succ in explicit_succ.items():
+        for q in succ:
+            if q not in lanes:
+                raise spec.err(f"lane {lid!r}", f"successor {q!r} does not exist")
+            if q not in lanes[lid].successors:
+                lanes[lid].successors.append(q)
+    for lid, lane in lanes.items():
+        for q in lane.successors:
+            nxt = lanes[q]
+            gap = float(np.linalg.norm(lane.centerline[-1] - nxt.centerline[0]))
+            if gap > tol:
+                raise spec.err(f"lane {lid!r}", f"its end ({lane.centerline[-1][0]:.3f}, "
+                               f"{lane.centerline[-1][1]:.3f}) does not meet the start of successor "
+                               f"{q!r} ({nxt.centerline[0][0]:.3f}, {nxt.centerline[0][1]:.3f}): gap "
+                               f"{gap:.3f} m > tolerance {tol} m")
+            if lid not in nxt.predecessors:
+                nxt.predecessors.append(lid)
+    for lid, lane in lanes.items():
+        if lane.kind == "road" and not lane.successors:
+            raise spec.err(f"lane {lid!r}", "dead end: no successors and it does not reach an "
+                           "intersection arm")
+    return CityMap(name, lw, lanes, markings, intersections, source=spec.path, sample_step=step)

@@ -1,0 +1,93 @@
+"""``minicity drive-eval``: closed-loop SIL driving through the real nodes, scored from the recording.
+
+Starts the SIL city, one car.launch per car and rosbag record on a private ROS master (sim time),
+then reads the bag's ground-truth poses and collision events and reports, per car, intersection
+passages and the turns taken, lane keeping (|lateral offset| p50/p99 outside the intersection box),
+mean speed and road departures, plus car-car collisions.
+"""
+import json
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+from failure_injection.modes import MODES
+
+
+def add_arguments(parser):
+    parser.add_argument("--cars", type=int, default=1, help="number of cars (default 1)")
+    parser.add_argument("--modes", default="nominal",
+                        help="comma-separated mode per car (the last one repeats); default nominal")
+    parser.add_argument("--minutes", type=float, default=5.0, help="sim minutes to drive (default 5)")
+    parser.add_argument("--rtf", type=float, default=1.0, help="sim seconds per wall second (default 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--map", default="minicity")
+    parser.add_argument("--no-camera", action="store_true",
+                        help="skip camera rendering and lane detection (the planner uses the HD map only)")
+    parser.add_argument("--intersection", default=None, metavar="MODEL",
+                        help="also run the intersection computer (reservations, warnings) with this detector")
+    parser.add_argument("--out", default=None, help="directory for the bag and results (default: a temp dir)")
+    parser.add_argument("--json", default=None, help="write the results as json here")
+
+
+def read_bag_topics(bag) -> set:
+    from minicity_learning.bagio import read_bag
+    return set(read_bag(bag, pose_topics=[]).topics)
+
+
+def evaluate_bag(bag, city_map, names) -> dict:
+    from minicity_learning.bagio import read_bag, read_messages
+    from minicity_sim.trajectory_metrics import drive_metrics
+
+    contents = read_bag(bag, pose_topics=[f"/{n}/ground_truth/pose" for n in names])
+    cars = {}
+    for n in names:
+        stream = contents.streams.get(f"/{n}/ground_truth/pose")
+        if stream is None or len(stream.t) < 2:
+            raise ValueError(f"{bag}: no ground-truth poses of {n}")
+        cars[n] = drive_metrics(city_map, stream.t, stream.poses)
+        cars[n]["road_departures"] = 0
+    collisions = []
+    events = read_messages(bag, "/sim/collisions") if "/sim/collisions" in contents.topics else []
+    for _, msg in events:
+        if msg.kind == "road_departure" and msg.vehicle_a in cars:
+            cars[msg.vehicle_a]["road_departures"] += 1
+        elif msg.kind == "car_car":
+            stamp = msg.header.stamp
+            collisions.append({"t": stamp.sec + 1e-9 * stamp.nanosec, "cars": [msg.vehicle_a, msg.vehicle_b],
+                               "x": msg.location.x, "y": msg.location.y})
+    return {"cars": cars, "collisions": collisions}
+
+
+def run(args) -> int:
+    from minicity_experiments.ros_session import run_sil_session
+    from minicity_common.map import load_map
+
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    bad = [m for m in modes if m not in MODES]
+    if bad or not modes:
+        raise SystemExit(f"minicity drive-eval: unknown mode(s) {bad}; expected {', '.join(MODES)}")
+    modes = (modes + [modes[-1]] * args.cars)[:args.cars]
+    cars = [(f"car{i + 1}", m) for i, m in enumerate(modes)]
+    out = Path(args.out or tempfile.mkdtemp(prefix="minicity-drive-"))
+    intersection = None
+    if args.intersection:
+        intersection = {"model": args.intersection, "vehicles": "[" + ",".join(n for n, _ in cars) + "]"}
+    bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=args.rtf, seed=args.seed,
+                           map_name=args.map, camera=not args.no_camera, intersection=intersection)
+    result = evaluate_bag(bags[0], load_map(args.map), [n for n, _ in cars])
+    result.update(bag=str(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
+    if args.intersection:
+        from minicity_learning.bagio import read_messages
+        releases = list(read_messages(bags[0], "/intersection/release")) if "/intersection/release" in \
+            read_bag_topics(bags[0]) else []
+        result["reservations_released"] = len(releases)
+    for name, m in result["cars"].items():
+        print(f"{name} ({dict(cars)[name]}): {m['passages']} passages {dict(Counter(m['turns']))}, "
+              f"|d| p50 {100 * m['lateral_offset_p50_m']:.1f} cm p99 {100 * m['lateral_offset_p99_m']:.1f} cm, "
+              f"mean speed {m['mean_speed']:.3f} m/s, road departures {m['road_departures']}")
+    print(f"car-car collisions: {len(result['collisions'])}; bag: {bags[0]}")
+    if args.intersection:
+        print(f"reservations released after crossing: {result['reservations_released']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0

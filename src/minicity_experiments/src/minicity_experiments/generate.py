@@ -1,0 +1,403 @@
+"""Headless batch SIL data generation: the real autonomy, failure injection and vehicle model -> ROS 1 bags.
+
+The requested hours of driving are split into runs (``run_minutes`` each, one bag per run, ``n_cars``
+cars per run), balanced over the requested modes (car j of run i drives ``modes[(i*N + j) % M]``).
+Each run is seeded from ``SeedSequence([seed, run index])`` only, so the bags are bit-identical for a
+seed whatever the worker count. A run composes:
+
+* :class:`minicity_sim.world.World` (vehicle dynamics, collisions, road departures) stepped at ``dt``;
+* :class:`minicity_experiments.driver.FleetDriver` at ``control_period_s`` (planner -> controller ->
+  noisy / reckless driver -> mux) with each car's failure profile drawn from its seeded rng;
+* lane detections from :class:`minicity_experiments.lane_observation.LaneObservationModel` (measured
+  detector errors on the map lines) or, with ``camera=True``, render + real detector per frame;
+* :class:`minicity_sim.mocap.Mocap` at 100 Hz (noise, dropouts).
+
+Each bag holds what a live ``record.launch`` recording holds for these topics:
+``/vrpn_client_node/<car>/pose`` (geometry_msgs/PoseStamped, noisy mocap, dropouts),
+``/<car>/failure_status`` (minicity_msgs/FailureStatus, latched, at the start), ``/<car>/ackermann_cmd``
+(ackermann_msgs/AckermannDriveStamped, the mux output at the control rate) and ``/sim/collisions``
+(minicity_msgs/CollisionEvent). Stamps are sim time from ``epoch_s``.
+
+Handover: a car off the road for ``off_road_handover_s`` or without ``stuck_min_progress_m`` of progress
+for ``stuck_timeout_s`` is handed over (the paper's human intervention): with ``handover: respawn`` it
+is taken out of the mocap volume for ``handover_gap_s`` (no pose messages: the dataset splits the stream
+there) and put back on the nearest lane; ``end`` ends the run there; ``none`` only records it. Every
+handover, departure and collision is in the manifest.
+"""
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+import traceback
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from minicity_common.params import load_params_yaml
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+DEFAULT_CONFIG = CONFIG_DIR / "generate.yaml"
+MANIFEST_NAME = "generate_manifest.json"
+HANDOVER_POLICIES = ("respawn", "end", "none")
+COMPRESSIONS = ("none", "lz4", "bz2")
+
+
+@dataclass
+class GenerateParams:
+    """Batch generation settings (units and defaults documented in config/generate.yaml)."""
+
+    run_minutes: float = 5.0
+    control_period_s: float = 0.05
+    world_dt_s: float = 0.01
+    epoch_s: float = 1700000000.0
+    map_name: str = "minicity"
+    lane_observation: str = ""
+    handover: str = "respawn"
+    off_road_handover_s: float = 3.0
+    stuck_timeout_s: float = 30.0
+    stuck_min_progress_m: float = 0.1
+    handover_gap_s: float = 2.0
+    write_collisions: bool = True
+    compression: str = "none"
+    status_topic: str = "/{car}/failure_status"
+    command_topic: str = "/{car}/ackermann_cmd"
+    collision_topic: str = "/sim/collisions"
+
+    def validate(self, source: str = "generate params") -> None:
+        for name in ("run_minutes", "control_period_s", "world_dt_s", "off_road_handover_s", "stuck_timeout_s",
+                     "handover_gap_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{source}: {name} must be a positive number of {'min' if name == 'run_minutes' else 's'}, "
+                                 f"got {v!r}")
+        for name in ("epoch_s", "stuck_min_progress_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{source}: {name} must be a number >= 0, got {v!r}")
+        ratio = self.control_period_s / self.world_dt_s
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f"{source}: control_period_s ({self.control_period_s}) must be a multiple of "
+                             f"world_dt_s ({self.world_dt_s})")
+        if self.handover not in HANDOVER_POLICIES:
+            raise ValueError(f"{source}: handover must be one of {', '.join(HANDOVER_POLICIES)}, got {self.handover!r}")
+        if self.compression not in COMPRESSIONS:
+            raise ValueError(f"{source}: compression must be one of {', '.join(COMPRESSIONS)}, got {self.compression!r}")
+        for name in ("status_topic", "command_topic"):
+            if "{car}" not in getattr(self, name):
+                raise ValueError(f"{source}: {name} must contain {{car}}, got {getattr(self, name)!r}")
+
+    def __post_init__(self):
+        self.validate()
+
+    @classmethod
+    def from_yaml(cls, path=DEFAULT_CONFIG, **overrides) -> "GenerateParams":
+        return load_params_yaml(cls, path, "generate config", overrides=overrides)
+
+
+@dataclass
+class RunSpec:
+    index: int
+    seed: int
+    profiles: list          # one failure profile name per car
+    duration_s: float
+    bag: str                # file name inside the output dir
+    camera: bool = False
+
+
+def plan_runs(hours: float, modes, n_cars: int = 1, seed: int = 0, run_minutes: float = 5.0,
+              camera: bool = False) -> list:
+    """Split ``hours`` of driving (car-hours) into runs balanced over ``modes``."""
+    from failure_injection.modes import MODES
+    from failure_injection.profiles import load_profile
+
+    if not (isinstance(hours, (int, float)) and math.isfinite(hours) and hours > 0):
+        raise ValueError(f"--hours must be a positive number, got {hours!r}")
+    if int(n_cars) < 1:
+        raise ValueError(f"--cars must be >= 1, got {n_cars!r}")
+    modes = list(modes)
+    if not modes:
+        raise ValueError("--modes: give at least one mode")
+    for m in modes:
+        if m not in MODES and not Path(m).suffix:
+            raise ValueError(f"--modes: unknown mode {m!r}; expected a subset of {', '.join(MODES)} "
+                             "(or profile yaml paths)")
+        load_profile(m)  # a bad profile fails here, before any worker starts
+    run_s = run_minutes * 60.0
+    total_s = hours * 3600.0
+    n_runs = max(1, math.ceil(total_s / (run_s * n_cars) - 1e-9))
+    # every run but the last is run_s long; the last gets the remainder (at least one control tick)
+    specs = []
+    for i in range(n_runs):
+        dur = run_s if i < n_runs - 1 else max(total_s / n_cars - run_s * (n_runs - 1), 1.0)
+        profiles = [modes[(i * n_cars + j) % len(modes)] for j in range(n_cars)]
+        tag = "-".join(dict.fromkeys(Path(p).stem for p in profiles))
+        specs.append(RunSpec(i, int(seed), profiles, round(dur, 6), f"run_{i:04d}_{tag}.bag", camera))
+    return specs
+
+
+_MAPS: dict = {}
+
+
+def _load_map(name):
+    from minicity_common.map import load_map
+
+    if name not in _MAPS:
+        _MAPS[name] = load_map(name)
+    return _MAPS[name]
+
+
+def _lane_pose_near(city, x, y, yaw):
+    """A pose on the centreline of the road lane nearest (x, y, yaw): where a person puts the car back."""
+    lane_id, s, _ = city.nearest_lane(x, y, yaw)
+    lane = city.lanes[lane_id]
+    if lane.kind != "road":   # inside a box: put it at the start of the lane after the turn
+        lane_id, s = lane.successors[0] if lane.successors else lane_id, 0.3
+        lane = city.lanes[lane_id]
+    s = float(np.clip(s, 0.1, max(lane.length - 0.6, 0.1)))
+    return city.pose_at(lane_id, s, 0.0)
+
+
+def simulate_run(spec: RunSpec, params: GenerateParams, out_dir) -> dict:
+    """Simulate one run into ``out_dir/spec.bag``; returns its manifest entry (never raises)."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    bag_path = Path(out_dir) / spec.bag
+    entry = {"index": spec.index, "bag": spec.bag, "profiles": list(spec.profiles),
+             "requested_duration_s": spec.duration_s, "camera": spec.camera}
+    try:
+        if bag_path.exists():          # regenerating into the same directory overwrites the run
+            bag_path.unlink()
+        entry.update(_simulate(spec, params, bag_path))
+        entry["status"] = "ok"
+    except Exception as exc:  # noqa: BLE001 - reported in the manifest, the other runs go on
+        entry["status"] = "failed"
+        entry["error"] = f"{type(exc).__name__}: {exc}"
+        entry["traceback"] = traceback.format_exc(limit=6)
+        for p in (bag_path, bag_path.with_name(bag_path.name + ".active")):
+            if p.exists():
+                p.unlink()
+    entry["wall_s"] = round(time.perf_counter() - wall0, 3)
+    entry["cpu_s"] = round(time.process_time() - cpu0, 3)    # this process's CPU: robust on a busy machine
+    sim = entry.get("duration_s", 0.0)
+    entry["x_real_time"] = round(sim / entry["wall_s"], 2) if entry["wall_s"] > 0 else None
+    return entry
+
+
+def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
+    from minicity_learning.bagio import BagWriter
+    from minicity_experiments.lane_observation import CameraInTheLoop, LaneObservationModel, LaneObservationParams
+    from minicity_experiments.driver import FleetDriver
+    from minicity_sim.mocap import Mocap, MocapParams
+    from minicity_sim.world import World
+
+    n = len(spec.profiles)
+    city = _load_map(params.map_name)
+    ss = np.random.SeedSequence([int(spec.seed), int(spec.index)])
+    s_world, s_mocap, s_fleet, s_lanes = ss.spawn(4)
+    names = [f"car{j + 1}" for j in range(n)]
+    world = World(city, n, rng=np.random.default_rng(s_world), dt=params.world_dt_s, names=names)
+    mocap_params = MocapParams.from_yaml()
+    mocap = Mocap(mocap_params, n, np.random.default_rng(s_mocap))
+    lane_params = (LaneObservationParams.from_yaml(params.lane_observation) if params.lane_observation
+                   else LaneObservationParams.from_yaml())
+    if spec.camera:
+        lanes = CameraInTheLoop(city, n, np.random.default_rng(s_lanes), lane_params.camera_rate_hz)
+    else:
+        lanes = LaneObservationModel(lane_params, n, np.random.default_rng(s_lanes))
+    fleet = FleetDriver(world, list(spec.profiles), seed=int(s_fleet.generate_state(1)[0]), detections=lanes)
+    lanes.bind(fleet)
+
+    epoch = float(params.epoch_s)
+    pose_topics = [mocap_params.topic(c) for c in names]
+    cmd_topics = [params.command_topic.format(car=c) for c in names]
+    cars = []
+    for j, drv in enumerate(fleet.drivers):
+        st = drv.status()
+        cars.append({"name": names[j], "mode": st["mode"], "unsafe": st["unsafe"], "profile": st["profile"],
+                     "parameters": dict(zip(st["param_names"], st["param_values"])), "handovers": [],
+                     "road_departures": 0, "collisions": 0, "distance_m": 0.0, "pose_messages": 0})
+    off_since = np.full(n, np.nan)
+    anchor = world.poses[:, :2].copy()
+    anchor_t = np.zeros(n)
+    carried_until = np.full(n, -np.inf)   # handover: out of the mocap volume until then
+    pending_place = np.zeros(n, bool)
+    ended = [None]
+    last_xy = world.poses[:, :2].copy()
+    compression = None if params.compression == "none" else params.compression
+
+    with BagWriter(bag_path, compression=compression) as bag:
+        for j, drv in enumerate(fleet.drivers):
+            st = drv.status()
+            bag.write_failure_status(params.status_topic.format(car=names[j]), epoch, names[j], st["mode"],
+                                     st["unsafe"], st["profile"], st["param_names"], st["param_values"])
+
+        def handover(j, t, reason):
+            cars[j]["handovers"].append({"t": round(t, 3), "reason": reason,
+                                         "x": round(float(world.poses[j, 0]), 3), "y": round(float(world.poses[j, 1]), 3)})
+            if params.handover == "end":
+                ended[0] = f"{names[j]} {reason}"
+            elif params.handover == "respawn":
+                world.frozen[j] = True
+                carried_until[j] = t + params.handover_gap_s
+                pending_place[j] = True
+            off_since[j] = np.nan
+            anchor[j] = world.poses[j, :2]
+            anchor_t[j] = t + params.handover_gap_s
+
+        def drive(w):
+            t = w.t
+            for j in np.flatnonzero(pending_place & (t >= carried_until)):
+                x, y, yaw = _lane_pose_near(city, *w.poses[j])
+                w.place(int(j), x, y, yaw)
+                fleet.drivers[j].planner.route = []       # re-localize from the new pose
+                pending_place[j] = False
+                last_xy[j] = (x, y)
+            steer, speed = fleet(w)
+            for j in range(n):
+                bag.write_ackermann(cmd_topics[j], epoch + t, float(steer[j]), float(speed[j]))
+            xy = w.poses[:, :2]
+            step = np.hypot(*(xy - last_xy).T)
+            for j in range(n):
+                if not pending_place[j]:
+                    cars[j]["distance_m"] += float(step[j])
+            last_xy[:] = xy
+            for j in range(n):
+                if pending_place[j]:
+                    continue
+                if w.off_road[j]:
+                    if math.isnan(off_since[j]):
+                        off_since[j] = t
+                    elif t - off_since[j] >= params.off_road_handover_s:
+                        handover(j, t, "off_road")
+                        continue
+                else:
+                    off_since[j] = np.nan
+                if np.hypot(*(xy[j] - anchor[j])) >= params.stuck_min_progress_m:
+                    anchor[j], anchor_t[j] = xy[j], t
+                elif t - anchor_t[j] >= params.stuck_timeout_s:
+                    handover(j, t, "stuck")
+            return steer, speed
+
+        world.add_driver(drive, params.control_period_s)
+        n_steps = int(round(spec.duration_s / world.dt))
+        frame_id = mocap_params.frame_id
+        for _ in range(n_steps):
+            events = world.step()
+            t = world.t
+            sample = mocap.poll(t, world.poses)
+            if sample is not None:
+                _, visible, noisy = sample     # stamped with the world time of the pose, as the sim node does
+                for j in np.flatnonzero(visible & (carried_until <= t)):
+                    x, y, yaw = noisy[j]
+                    bag.write_pose(pose_topics[j], epoch + t, x, y, yaw, frame_id)
+                    cars[j]["pose_messages"] += 1
+            for ev in events:
+                for j in ev.cars:
+                    cars[j]["collisions" if ev.kind == "collision" else "road_departures"] += 1
+                if params.write_collisions:
+                    _write_collision(bag, params.collision_topic, epoch + ev.t, ev, names)
+            if ended[0]:
+                break
+    duration = world.t
+    for c in cars:
+        c["distance_m"] = round(c["distance_m"], 3)
+        c["mean_speed_mps"] = round(c["distance_m"] / duration, 4) if duration > 0 else 0.0
+    return {"duration_s": round(duration, 6), "ended_early": ended[0], "cars": cars,
+            "events": [{"t": round(e.t, 3), "kind": e.kind, "cars": [names[k] for k in e.cars],
+                        "x": round(e.x, 3), "y": round(e.y, 3)} for e in world.events],
+            "lane_frames": int(lanes.frames)}
+
+
+def _write_collision(bag, topic, t, ev, names):
+    from minicity_learning.bagio import time_to_ns
+
+    st = bag.store.types
+    ns = time_to_ns(t)
+    who = [names[k] for k in ev.cars]
+    msg = st["minicity_msgs/msg/CollisionEvent"](
+        header=st["std_msgs/msg/Header"](seq=bag._next_seq(topic), frame_id="world",
+                                         stamp=st["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)),
+        kind="car_car" if ev.kind == "collision" else ev.kind, vehicle_a=who[0],
+        vehicle_b=who[1] if len(who) > 1 else "", location=st["geometry_msgs/msg/Point"](x=ev.x, y=ev.y, z=0.0))
+    bag.write_message(topic, t, msg, "minicity_msgs/msg/CollisionEvent")
+
+
+def _worker(args):
+    spec, params, out_dir = args
+    return simulate_run(spec, params, out_dir)
+
+
+def generate(out_dir, hours: float = 3.0, modes=None, n_cars: int = 1, seed: int = 0, workers: int | None = None,
+             params: GenerateParams | None = None, camera: bool = False, progress: bool = True, echo=print) -> dict:
+    """Generate the runs into ``out_dir``; writes and returns the manifest (see module doc)."""
+    from failure_injection.modes import MODES
+
+    params = params or GenerateParams.from_yaml()
+    modes = list(modes) if modes else list(MODES)
+    specs = plan_runs(hours, modes, n_cars, seed, params.run_minutes, camera)
+    workers = int(workers or os.cpu_count() or 1)
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    results = []
+    jobs = [(s, params, str(out)) for s in specs]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(sum(s.duration_s for s in specs) * n_cars / 60.0, 2), unit="car-min",
+                   desc="generate", dynamic_ncols=True)
+    try:
+        if workers == 1 or len(specs) == 1:
+            it = map(_worker, jobs)
+            pool = None
+        else:
+            pool = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn").Pool(min(workers, len(specs)))
+            it = pool.imap_unordered(_worker, jobs)
+        for r in it:
+            results.append(r)
+            if bar is not None:
+                bar.update(round(r["requested_duration_s"] * len(r["profiles"]) / 60.0, 2))
+                bar.set_postfix(failed=sum(x["status"] != "ok" for x in results))
+            if r["status"] != "ok":
+                echo(f"generate: run {r['index']} ({r['bag']}) FAILED and was skipped: {r['error']}")
+        if pool is not None:
+            pool.close()
+            pool.join()
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    results.sort(key=lambda r: r["index"])
+    ok = [r for r in results if r["status"] == "ok"]
+    sim_s = sum(r["duration_s"] for r in ok)
+    car_s = sum(r["duration_s"] * len(r["profiles"]) for r in ok)
+    cpu_s = sum(r.get("cpu_s", 0.0) for r in results)
+    per_mode: dict = {}
+    for r in ok:
+        for c in r["cars"]:
+            m = per_mode.setdefault(c["mode"], {"runs": 0, "hours": 0.0, "handovers": 0, "road_departures": 0,
+                                                "collisions": 0})
+            m["runs"] += 1
+            m["hours"] += r["duration_s"] / 3600.0
+            m["handovers"] += len(c["handovers"])
+            m["road_departures"] += c["road_departures"]
+            m["collisions"] += c["collisions"]
+    for m in per_mode.values():
+        m["hours"] = round(m["hours"], 4)
+    manifest = {
+        "version": 1, "seed": int(seed), "hours_requested": hours, "modes": modes, "cars_per_run": int(n_cars),
+        "camera_in_the_loop": bool(camera), "workers": workers, "params": asdict(params),
+        "runs_total": len(specs), "runs_ok": len(ok), "runs_failed": len(results) - len(ok),
+        "sim_hours": round(sim_s / 3600.0, 4), "car_hours": round(car_s / 3600.0, 4), "per_mode": per_mode,
+        "wall_s": round(wall, 2), "x_real_time": round(car_s / wall, 1) if wall > 0 else None,
+        "cpu_s": round(cpu_s, 2), "x_real_time_per_core": round(car_s / cpu_s, 1) if cpu_s > 0 else None,
+        "runs": results,
+    }
+    (out / MANIFEST_NAME).write_text(json.dumps(manifest, indent=1))
+    return manifest

@@ -1,0 +1,248 @@
+"""Real-ROS session helper (tests, demo, evaluations): a ROS master on a free port, roslaunch/rosrun processes torn down by PID.
+
+Every integration test uses these helpers (through the fixtures in ``tests/conftest.py``); each
+test brings up real nodes with :func:`RosSession.launch` and checks what a real ``rostopic`` or a
+real subscriber sees.
+"""
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+def _repository_root() -> Path:
+    """The checkout whose ``launch/`` the sessions start: ``$MINICITY_ROOT`` (set by env.sh), else
+    the working directory."""
+    root = Path(os.environ.get("MINICITY_ROOT") or Path.cwd()).resolve()
+    if not (root / "launch" / "minicity_sil.launch").is_file():
+        raise RuntimeError(f"{root} has no launch/minicity_sil.launch: source the checkout's env.sh "
+                           "(it sets MINICITY_ROOT) or run from the repository root")
+    return root
+
+
+ROOT = _repository_root()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
+    """SIGINT the process group (roslaunch shuts its nodes down cleanly), then SIGKILL it."""
+    if proc.poll() is not None:
+        return
+    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+class RosSession:
+    """A private ROS master plus the processes a test started on it."""
+
+    def __init__(self):
+        self.tmp = Path(tempfile.mkdtemp(prefix="minicity-ros-"))
+        self.port = free_port()
+        self.uri = f"http://127.0.0.1:{self.port}"
+        self.env = dict(os.environ)
+        self.env.update(ROS_MASTER_URI=self.uri, ROS_HOSTNAME="127.0.0.1", ROS_HOME=str(self.tmp),
+                        ROS_LOG_DIR=str(self.tmp / "log"), PYTHONUNBUFFERED="1")
+        self.env.pop("ROS_IP", None)
+        self.procs: list[subprocess.Popen] = []
+        self.master = self.popen(["roscore", "-p", str(self.port)], name="roscore")
+        self._wait_master()
+
+    def _wait_master(self, timeout: float = 20.0) -> None:
+        import rosgraph
+        master = rosgraph.Master("/pytest", master_uri=self.uri)
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            try:
+                master.getPid()
+                return
+            except Exception:
+                if self.master.poll() is not None:
+                    raise RuntimeError(f"roscore exited with {self.master.returncode}; see {self.tmp}")
+                time.sleep(0.1)
+        raise TimeoutError(f"roscore on port {self.port} did not answer within {timeout} s")
+
+    def popen(self, cmd, name=None, env=None) -> subprocess.Popen:
+        log = open(self.tmp / f"{name or Path(cmd[0]).name}-{len(self.procs)}.log", "wb")
+        proc = subprocess.Popen(cmd, env=env or self.env, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True, cwd=str(ROOT))
+        proc.log_path = log.name
+        self.procs.append(proc)
+        return proc
+
+    def launch(self, launch_file, **args) -> subprocess.Popen:
+        """roslaunch a file (path relative to the repo root, or absolute) with ``name:=value`` args."""
+        path = Path(launch_file)
+        path = path if path.is_absolute() else ROOT / path
+        cmd = ["roslaunch", "--wait", "--screen", str(path)] + [f"{k}:={v}" for k, v in args.items()]
+        return self.popen(cmd, name=f"roslaunch-{path.stem}")
+
+    def rosrun(self, package, node, *argv) -> subprocess.Popen:
+        return self.popen(["rosrun", package, node, *argv], name=f"rosrun-{node}")
+
+    def run(self, cmd, timeout=60.0) -> subprocess.CompletedProcess:
+        """Run a ROS command line tool (rostopic, rosservice, rosbag, ...) to completion."""
+        return subprocess.run(cmd, env=self.env, capture_output=True, text=True, timeout=timeout, cwd=str(ROOT))
+
+    def rostopic_echo(self, topic, timeout=30.0) -> str:
+        """The first message on ``topic`` as printed by the real ``rostopic echo -n 1``."""
+        out = self.run(["rostopic", "echo", "-n", "1", topic], timeout=timeout)
+        if out.returncode != 0:
+            raise AssertionError(f"rostopic echo {topic} failed: {out.stderr.strip()}")
+        return out.stdout
+
+    def wait_for_topic(self, topic, timeout=30.0) -> str:
+        """Block until ``topic`` is advertised; returns its type."""
+        import rosgraph
+        master = rosgraph.Master("/pytest", master_uri=self.uri)
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            types = dict(master.getTopicTypes())
+            if topic in types:
+                return types[topic]
+            self.check_alive()
+            time.sleep(0.2)
+        raise TimeoutError(f"topic {topic} not advertised within {timeout} s; logs in {self.tmp}")
+
+    def check_alive(self) -> None:
+        for p in self.procs:
+            if p.poll() is not None and p is not self.master and p.returncode not in (0,):
+                tail = Path(p.log_path).read_text(errors="replace")[-3000:]
+                raise RuntimeError(f"{p.args} exited with {p.returncode}:\n{tail}")
+
+    def log_tail(self, n=4000) -> str:
+        parts = []
+        for p in self.procs:
+            parts.append(f"--- {p.args}\n" + Path(p.log_path).read_text(errors="replace")[-n:])
+        return "\n".join(parts)
+
+    def stop(self, proc: subprocess.Popen) -> None:
+        """Stop a process this session started (SIGINT first, like Ctrl-C) and forget it."""
+        _stop(proc)
+        if proc in self.procs:
+            self.procs.remove(proc)
+
+    def crash(self, proc: subprocess.Popen) -> None:
+        """SIGKILL a process and every process it started (roslaunch puts each node in a session of
+        its own, so the process group alone is not enough), as a crash or power loss would."""
+        victims, todo = [], [proc.pid]
+        while todo:
+            pid = todo.pop()
+            victims.append(pid)
+            out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+            todo += [int(c) for c in out.stdout.split()]
+        for pid in reversed(victims):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        proc.wait(10)
+        if proc in self.procs:
+            self.procs.remove(proc)
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            _stop(p)
+        self.procs.clear()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+class TopicProbe:
+    """A rospy subscriber inside the test process that keeps the last messages and counts all."""
+
+    def __init__(self, topic, msg_class, keep=1000):
+        import rospy
+        self.msgs, self.keep, self.total = [], keep, 0
+        self.sub = rospy.Subscriber(topic, msg_class, self._cb, queue_size=1000)
+
+    def _cb(self, msg):
+        self.total += 1
+        self.msgs.append(msg)
+        if len(self.msgs) > self.keep:
+            del self.msgs[0]
+
+    def wait(self, n=1, timeout=30.0):
+        """Block until ``n`` messages arrived in all; returns the newest."""
+        deadline = time.time() + timeout
+        while self.total < n and time.time() < deadline:
+            time.sleep(0.02)
+        if self.total < n:
+            raise TimeoutError(f"{self.sub.name}: got {self.total} of {n} messages in {timeout} s")
+        return self.msgs[-1]
+
+    def rate(self, duration=3.0) -> float:
+        """Messages per wall second measured over ``duration`` seconds from now."""
+        n0, t0 = self.total, time.monotonic()
+        time.sleep(duration)
+        return (self.total - n0) / (time.monotonic() - t0)
+
+    def close(self):
+        self.sub.unregister()
+
+
+def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="minicity", camera=True,
+                    intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15) -> list:
+    """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
+
+    ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
+    ``intersection``: None, or a dict of intersection.launch args (model, checkpoint, threshold, ...).
+    The simulator ends the session after ``duration_s`` sim seconds; returns the recorded bag paths.
+    ``extra_detectors``: [(label, model)] further failure_detector nodes evaluated side by side
+    (no warnings; estimates on /intersection/<label>/failure_estimates).
+    ``progress``: optional callable(session) called about once per wall second while it runs.
+    """
+    bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
+    bag_prefix.parent.mkdir(parents=True, exist_ok=True)
+    session = RosSession()
+    try:
+        # every node must start on sim time, so the flag is set before any of them
+        session.run(["rosparam", "set", "/use_sim_time", "true"])
+        recorder = session.launch("launch/record.launch", prefix=str(bag_prefix), split_duration="1h")
+        session.wait_for_topic("/rosout", timeout=30)
+        time.sleep(1.0)
+        for k, (name, mode) in enumerate(cars):
+            session.launch("launch/car.launch", car=name, failure=mode, seed=seed * 100 + k, map=map_name)
+        if intersection is not None:
+            session.launch("launch/intersection.launch", map=map_name, **intersection)
+        for label, model in extra_detectors:
+            session.rosrun("intersection_manager", "failure_detector", f"__name:=failure_detector_{label}",
+                           f"_model:={model}", f"_map_name:={map_name}", "_send_warnings:=false",
+                           f"_estimates_topic:=/intersection/{label}/failure_estimates")
+        for name, _ in cars:
+            session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
+        sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",
+                             map=map_name, use_sim_time="true", real_time_factor=rtf, seed=seed,
+                             duration=duration_s, camera=str(bool(camera)).lower(), camera_rate=camera_rate)
+        deadline = time.monotonic() + (timeout_s or 60 + 3 * duration_s / max(rtf, 0.1))
+        while sil.poll() is None:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"SIL session did not finish within {timeout_s} s; logs in {session.tmp}")
+            if progress is not None:
+                progress(session)
+            time.sleep(1.0)
+        if sil.returncode not in (0,):
+            raise RuntimeError(f"sil.launch exited with {sil.returncode}:\n{Path(sil.log_path).read_text()[-3000:]}")
+        time.sleep(1.0)
+        session.stop(recorder)
+        bags = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag"))
+        active = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag.active"))
+        if active or not bags:
+            raise RuntimeError(f"rosbag record left {active or 'no bag'}; logs in {session.tmp}")
+        return bags
+    finally:
+        session.close()

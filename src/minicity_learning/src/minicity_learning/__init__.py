@@ -1,0 +1,1 @@
+"""Offline learning and data for FailureNet: bag I/O, datasets, training, evaluation."""
