@@ -109,3 +109,52 @@ def test_detector_refuses_wrong_window_shape_and_unknown_names(tmp_path):
     with pytest.raises(FileNotFoundError, match="no model file or shipped model named 'nope'"):
         load_detector("nope", models_dir=tmp_path)
     assert load_detector("gru", models_dir=tmp_path).name == "FailureNet-GRU"  # lookup by name
+
+
+def test_non_finite_weights_are_refused(tmp_path):
+    """Issue 14 hole 6: NaN weights made every probability NaN, which compares as "safe"."""
+    for bad in (float("nan"), float("inf")):
+        torch.manual_seed(0)
+        pre = Preprocessor("sequence", L=20).fit(X)
+        model = build_model("gru", L=20)
+        with torch.no_grad():
+            next(model.parameters()).view(-1)[3] = bad
+        path = save_checkpoint(tmp_path / "poisoned.safetensors", model, "gru", {}, pre, "abc123")
+        with pytest.raises(CheckpointError, match="poisoned.safetensors.*non-finite"):
+            load_detector(path)
+
+
+def test_non_finite_statistics_are_refused(tmp_path):
+    path, _, _ = saved(tmp_path)
+
+    def poison(header):
+        meta = json.loads(header["__metadata__"]["minicity"])
+        meta["preprocessing"]["std"][0] = float("nan")
+        header["__metadata__"]["minicity"] = json.dumps(meta)
+
+    bad = rewrite_metadata(path, tmp_path / "nan_stats.safetensors", poison)
+    with pytest.raises(CheckpointError, match="nan_stats.safetensors.*finite"):
+        load_checkpoint(bad)
+
+
+def test_unknown_architecture_key_is_refused(tmp_path):
+    path, _, _ = saved(tmp_path)
+
+    def misspell(header):
+        meta = json.loads(header["__metadata__"]["minicity"])
+        meta["architecture"] = {"hiden_size": 64}
+        header["__metadata__"]["minicity"] = json.dumps(meta)
+
+    bad = rewrite_metadata(path, tmp_path / "typo.safetensors", misspell)
+    with pytest.raises(CheckpointError, match="typo.safetensors.*unknown architecture key.*hiden_size"):
+        load_checkpoint(bad)
+
+
+def test_shipped_checkpoints_still_load():
+    from intersection_manager.checkpoint import shipped_model_files
+
+    files = [p for p in shipped_model_files() if p.suffix == ".safetensors"]
+    assert files, "no shipped checkpoints found"
+    for p in files:
+        det = load_detector(p)
+        assert np.isfinite(det.predict_proba(X)).all()

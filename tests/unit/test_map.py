@@ -230,3 +230,19 @@ def test_not_yaml(tmp_path):
     path.write_text("roads: [unclosed\n")
     with pytest.raises(ValueError, match="junk.yaml"):
         load_map(str(path))
+
+
+@pytest.mark.parametrize("where, misspelt", [
+    (lambda d: d["intersections"][0], "entrance_lenght"),
+    (lambda d: d, "lane_widht"),
+    (lambda d: d["roads"][0], "speed_limt"),
+    (lambda d: d["roads"][0]["segments"][0], "radious"),
+    (lambda d: d["roads"][0]["lanes"]["forward"], "sucessors"),
+    (lambda d: d["roads"][0]["start"], "intersecton"),
+])
+def test_unknown_map_key_is_refused_naming_file_and_key(tmp_path, doc, where, misspelt):
+    """Issue 14 hole 6: a misspelt key (``entrance_lenght``) used to keep the default silently."""
+    where(doc)[misspelt] = 1.0
+    path = _write(tmp_path, doc)
+    with pytest.raises(ValueError, match=rf"bad\.yaml.*unknown key.*{misspelt}"):
+        load_map(str(path))

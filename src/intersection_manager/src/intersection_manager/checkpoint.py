@@ -9,13 +9,16 @@ header metadata under the key ``"minicity"`` a json document::
      "torch_version": "...", "training": {...summary...}}
 
 Nothing is ever unpickled. A file that is missing, truncated/corrupt, of another format version,
-of an unknown model type, whose weights do not match the declared architecture, or whose L /
-rate does not match what the caller expects, is refused with a :class:`CheckpointError` naming it.
+of an unknown model type, with architecture keys the model type does not have, whose weights do
+not match the declared architecture, with NaN/inf weights or normalization statistics (every
+probability would be NaN, which compares as "safe"), or whose L / rate does not match what the
+caller expects, is refused with a :class:`CheckpointError` naming it.
 Baselines are json files (:mod:`intersection_manager.baselines`).
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -26,7 +29,7 @@ import numpy as np
 import torch
 
 from intersection_manager.baselines import BASELINE_KINDS, ThresholdBaseline
-from intersection_manager.models import (DISPLAY_NAMES, FEATURIZER_OF, MODEL_KINDS, build_model,
+from intersection_manager.models import (ARCH_KEYS, DISPLAY_NAMES, FEATURIZER_OF, MODEL_KINDS, build_model,
                                          count_parameters)
 from intersection_manager.preprocessing import Preprocessor, check_windows
 
@@ -139,14 +142,25 @@ def load_checkpoint(path, expected_L: int | None = None,
         raise CheckpointError(f"{path}: model expects windows of L={L} poses, caller uses L={expected_L}")
     if expected_rate_hz is not None and abs(rate_hz - float(expected_rate_hz)) > 1e-9:
         raise CheckpointError(f"{path}: model expects poses at {rate_hz} Hz, caller uses {expected_rate_hz} Hz")
+    architecture = meta.get("architecture", {})
+    if not isinstance(architecture, dict):
+        raise CheckpointError(f"{path}: architecture metadata must be a mapping, got {architecture!r}")
+    unknown = sorted(set(architecture) - set(ARCH_KEYS[kind]))
+    if unknown:
+        raise CheckpointError(f"{path}: unknown architecture key(s) {unknown} for a {kind} model "
+                              f"(known: {list(ARCH_KEYS[kind])})")
     try:
-        model = build_model(kind, L, **meta.get("architecture", {}))
+        model = build_model(kind, L, **architecture)
     except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"{path}: invalid architecture {meta.get('architecture')}: {exc}") from None
+        raise CheckpointError(f"{path}: invalid architecture {architecture}: {exc}") from None
     try:
         state = load_file(str(path))
     except Exception as exc:
         raise CheckpointError(f"{path}: cannot read the weights (truncated or corrupt?): {exc}") from None
+    non_finite = sorted(k for k, t in state.items() if t.is_floating_point() and not torch.isfinite(t).all())
+    if non_finite:
+        raise CheckpointError(f"{path}: non-finite (NaN/inf) weights in {non_finite}; refusing a model whose "
+                              f"probabilities would be NaN")
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as exc:
@@ -248,6 +262,8 @@ def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz:
             raise CheckpointError(str(exc)) from None
         if not detector.fitted:
             raise CheckpointError(f"{path}: baseline has no fitted threshold")
+        if not math.isfinite(detector.threshold):
+            raise CheckpointError(f"{path}: baseline threshold {detector.threshold!r} is not finite")
         if expected_L is not None and detector.L != int(expected_L):
             raise CheckpointError(f"{path}: baseline expects L={detector.L}, caller uses L={expected_L}")
         if expected_rate_hz is not None and abs(detector.rate_hz - float(expected_rate_hz)) > 1e-9:

@@ -200,6 +200,14 @@ class _Spec:
             raise self.err(where, f"key {key!r} must be {names}, got {val!r}")
         return val
 
+    def only(self, d, where, known):
+        """Refuse keys of mapping ``d`` outside ``known`` (a misspelt key would silently keep a default)."""
+        if not isinstance(d, dict):
+            raise self.err(where, f"expected a mapping, got {type(d).__name__}")
+        unknown = sorted(set(d) - set(known), key=str)
+        if unknown:
+            raise self.err(where, f"unknown key(s) {unknown}; known: {sorted(known)}")
+
     def num(self, d, key, where, default=..., positive=False):
         val = self.get(d, key, where, (int, float), default)
         if val is not None and not math.isfinite(val):
@@ -483,7 +491,17 @@ def load_map(path_or_name: str = "minicity") -> CityMap:
     return _build(doc, spec)
 
 
+TOP_KEYS = ("name", "lane_width", "sample_step", "speed_limit", "connect_tolerance", "line_width",
+            "intersections", "roads")
+INTERSECTION_KEYS = ("id", "center", "half_size", "entrance_length", "arms")
+ROAD_KEYS = ("id", "speed_limit", "start", "segments", "end", "lanes", "dashed_centre")
+ROAD_END_KEYS = ("intersection", "arm", "pose")
+SEGMENT_KEYS = ("straight", "arc", "radius")
+LANE_KEYS = ("id", "speed_limit", "successors")
+
+
 def _build(doc, spec: _Spec) -> CityMap:
+    spec.only(doc, "top level", TOP_KEYS)
     name = spec.get(doc, "name", "top level", str)
     lw = spec.num(doc, "lane_width", "top level", positive=True)
     step = spec.num(doc, "sample_step", "top level", 0.02, positive=True)
@@ -498,6 +516,7 @@ def _build(doc, spec: _Spec) -> CityMap:
         where = f"intersections[{k}]"
         iid = spec.get(it, "id", where, str)
         where = f"intersection {iid!r}"
+        spec.only(it, where, INTERSECTION_KEYS)
         if iid in intersections:
             raise spec.err(where, "duplicate intersection id")
         center = np.array(spec.vec(it, "center", where, 2))
@@ -530,11 +549,13 @@ def _build(doc, spec: _Spec) -> CityMap:
     for k, rd in enumerate(roads):
         rid = spec.get(rd, "id", f"roads[{k}]", str)
         where = f"road {rid!r}"
+        spec.only(rd, where, ROAD_KEYS)
         if rid in road_ids:
             raise spec.err(where, "duplicate road id")
         road_ids.add(rid)
         vmax = spec.num(rd, "speed_limit", where, vmax_default, positive=True)
         start = spec.get(rd, "start", where, dict)
+        spec.only(start, where + " start", ROAD_END_KEYS)
         start_arm = None
         if "intersection" in start:
             key = (spec.get(start, "intersection", where + " start", str),
@@ -554,6 +575,7 @@ def _build(doc, spec: _Spec) -> CityMap:
             swhere = f"{where} segments[{j}]"
             if not isinstance(sg, dict):
                 raise spec.err(swhere, f"expected a mapping, got {sg!r}")
+            spec.only(sg, swhere, SEGMENT_KEYS)
             x0, y0, h0 = pts[-1][0], pts[-1][1], hds[-1]
             if "straight" in sg:
                 length = spec.num(sg, "straight", swhere, positive=True)
@@ -579,6 +601,7 @@ def _build(doc, spec: _Spec) -> CityMap:
         end_arm = None
         if "end" in rd:
             end = spec.get(rd, "end", where, dict)
+            spec.only(end, where + " end", ROAD_END_KEYS[:2])
             key = (spec.get(end, "intersection", where + " end", str),
                    spec.get(end, "arm", where + " end", str))
             if key not in arm_pose:
@@ -608,6 +631,7 @@ def _build(doc, spec: _Spec) -> CityMap:
         for direction, lsp in lanes_spec.items():
             lwhere = f"{where} lane {direction}"
             lid = spec.get(lsp, "id", lwhere, str)
+            spec.only(lsp, lwhere, LANE_KEYS)
             if lid in lanes:
                 raise spec.err(f"lane {lid!r}", "duplicate lane id")
             if direction == "forward":
