@@ -30,6 +30,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import tempfile
 import time
 import traceback
 from dataclasses import asdict, dataclass
@@ -325,6 +326,32 @@ def _write_collision(bag, topic, t, ev, names):
     bag.write_message(topic, t, msg, "minicity_msgs/msg/CollisionEvent")
 
 
+def check_run_arguments(seed, workers) -> int:
+    """Refuse a bad ``--seed`` / ``--workers`` before anything is simulated; returns the worker count
+    (None = one per core)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {seed!r}")
+    if workers is None:
+        return int(os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1, got {workers!r}")
+    return int(workers)
+
+
+def prepare_output_dir(out_dir) -> Path:
+    """The output directory, created and proven writable (a probe file) before any run is simulated."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-probe-"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--out {out}: not a writable directory ({exc.strerror or exc})") from None
+    return out
+
+
 def _worker(args):
     spec, params, out_dir = args
     return simulate_run(spec, params, out_dir)
@@ -337,12 +364,9 @@ def generate(out_dir, hours: float = 3.0, modes=None, n_cars: int = 1, seed: int
 
     params = params or GenerateParams.from_yaml()
     modes = list(modes) if modes else list(MODES)
+    workers = check_run_arguments(seed, workers)
     specs = plan_runs(hours, modes, n_cars, seed, params.run_minutes, camera)
-    workers = int(workers or os.cpu_count() or 1)
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_dir(out_dir)
     wall0 = time.perf_counter()
     results = []
     jobs = [(s, params, str(out)) for s in specs]

@@ -19,6 +19,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--stride", type=int, default=None, help="window stride (overrides the config)")
     parser.add_argument("--rate", dest="rate_hz", type=float, default=None, help="resampling rate, Hz")
     parser.add_argument("--force", action="store_true", help="rebuild even if the cache matches")
+    parser.add_argument("--skip-bad", action="store_true",
+                        help="build from the readable inputs and exit 0 even if some bags/runs were skipped "
+                             "(default: any skipped input makes the exit status 1)")
 
 
 def run(args) -> int:
@@ -34,11 +37,22 @@ def run(args) -> int:
         print(f"minicity dataset: {exc}", file=sys.stderr)
         return 2
     missing = [b for b in args.bags if not Path(b).is_file()]
-    for b in missing:
-        print(f"minicity dataset: {b}: no such file (skipped)", file=sys.stderr)
+    if missing and not args.skip_bad:
+        for b in missing:
+            print(f"minicity dataset: {b}: no such file", file=sys.stderr)
+        print("minicity dataset: nothing built (--skip-bad builds from the other inputs)", file=sys.stderr)
+        return 2
     manifest = build_dataset(args.bags, args.out, params, near_intersection=near, force=args.force)
+    for s in manifest["skipped"]:
+        what = s["file"] + (f" {s['vehicle']}" if "vehicle" in s else "")
+        print(f"minicity dataset: skipped {what}: {s['reason']}", file=sys.stderr)
     total = sum(sum(c.values()) for c in manifest["counts"].values())
     if total == 0:
         print(f"minicity dataset: no windows produced (see {args.out}/summary.md)", file=sys.stderr)
+        return 1
+    if manifest["skipped"] and not args.skip_bad:
+        print(f"minicity dataset: {len(manifest['skipped'])} input(s) skipped (listed above and in "
+              f"{args.out}/manifest.json); the dataset was built without them. Exit status 1; "
+              f"--skip-bad accepts this", file=sys.stderr)
         return 1
     return 0
