@@ -36,6 +36,15 @@ def rewrite_metadata(path, out, change):
     return out
 
 
+def rewrite_meta(path, out, change):
+    """Copy a checkpoint with its MiniCity metadata document edited by ``change(meta_dict)``."""
+    def edit(header):
+        meta = json.loads(header["__metadata__"]["minicity"])
+        change(meta)
+        header["__metadata__"]["minicity"] = json.dumps(meta)
+    return rewrite_metadata(path, out, edit)
+
+
 @pytest.mark.parametrize("kind", ["gru", "cfc", "mlp"])
 def test_round_trip_gives_identical_outputs(kind, tmp_path):
     path, model, pre = saved(tmp_path, kind)
@@ -126,26 +135,16 @@ def test_non_finite_weights_are_refused(tmp_path):
 
 def test_non_finite_statistics_are_refused(tmp_path):
     path, _, _ = saved(tmp_path)
-
-    def poison(header):
-        meta = json.loads(header["__metadata__"]["minicity"])
-        meta["preprocessing"]["std"][0] = float("nan")
-        header["__metadata__"]["minicity"] = json.dumps(meta)
-
-    bad = rewrite_metadata(path, tmp_path / "nan_stats.safetensors", poison)
+    bad = rewrite_meta(path, tmp_path / "nan_stats.safetensors",
+                       lambda meta: meta["preprocessing"]["std"].__setitem__(0, float("nan")))
     with pytest.raises(CheckpointError, match="nan_stats.safetensors.*finite"):
         load_checkpoint(bad)
 
 
 def test_unknown_architecture_key_is_refused(tmp_path):
     path, _, _ = saved(tmp_path)
-
-    def misspell(header):
-        meta = json.loads(header["__metadata__"]["minicity"])
-        meta["architecture"] = {"hiden_size": 64}
-        header["__metadata__"]["minicity"] = json.dumps(meta)
-
-    bad = rewrite_metadata(path, tmp_path / "typo.safetensors", misspell)
+    bad = rewrite_meta(path, tmp_path / "typo.safetensors",
+                       lambda meta: meta.__setitem__("architecture", {"hiden_size": 64}))
     with pytest.raises(CheckpointError, match="typo.safetensors.*unknown architecture key.*hiden_size"):
         load_checkpoint(bad)
 

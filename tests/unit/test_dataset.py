@@ -6,8 +6,8 @@ import pytest
 
 from failure_injection.modes import MODES, mode_index
 from minicity_learning.bagio import BagWriter
-from minicity_learning.dataset import (
-    SPLITS, DatasetParams, build_dataset, load_intersection_filter, load_split, split_runs, Run)
+from minicity_learning.dataset import DatasetParams, build_dataset, load_intersection_filter, split_runs, Run
+from minicity_learning.dataset_format import SPLITS, load_dataset_arrays
 from intersection_manager.windows import PoseWindowBuffer
 
 POSE = "/vrpn_client_node/{car}/pose"
@@ -40,7 +40,7 @@ def params(**kw):
 
 
 def all_windows(out):
-    arrays = [load_split(out, s) for s in SPLITS]
+    arrays = list(load_dataset_arrays(out).values())
     return {k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}
 
 
@@ -132,7 +132,7 @@ def test_split_is_by_run_deterministic_and_stratified(tmp_path):
         for b in SPLITS:
             if a != b:
                 assert not runs[a] & runs[b]
-    ids = {s: set(load_split(tmp_path / "d1", s)["run"].tolist()) for s in SPLITS}
+    ids = {s: set(a["run"].tolist()) for s, a in load_dataset_arrays(tmp_path / "d1").items()}
     assert not (ids["train"] & ids["val"]) and not (ids["train"] & ids["test"]) and not (ids["val"] & ids["test"])
     assert ids["train"] | ids["val"] | ids["test"] == set(range(12))
     # 12 runs over 5 modes: strata of sizes 3,3,2,2,2 -> every mode is in train and in test
@@ -255,3 +255,18 @@ def test_params_validation():
         DatasetParams(split_fractions={"train": 0.9, "val": 0.2, "test": 0.0}).validate()
     with pytest.raises(ValueError, match="near_intersection"):
         build_dataset(["x.bag"], "/tmp/unused", DatasetParams(intersection_filter=True))
+
+
+def test_dataset_config_loads_with_the_common_loader(tmp_path):
+    from minicity_common.params import ParameterError
+    from minicity_learning.dataset import DEFAULT_CONFIG
+
+    assert DatasetParams.from_yaml() == DatasetParams()   # the yaml documents the defaults
+    assert DatasetParams.from_yaml(DEFAULT_CONFIG, L=10, seed=None).L == 10
+    bad = tmp_path / "dataset.yaml"
+    bad.write_text(DEFAULT_CONFIG.read_text() + "strid: 2\n")
+    with pytest.raises(ParameterError, match=r"dataset\.yaml: unknown key.*strid"):
+        DatasetParams.from_yaml(bad)
+    bad.write_text(DEFAULT_CONFIG.read_text().replace("stride: 1", "stride: 0"))
+    with pytest.raises(ValueError, match=r"dataset\.yaml: stride=0"):
+        DatasetParams.from_yaml(bad)

@@ -7,7 +7,10 @@ import torch
 
 from intersection_manager.checkpoint import load_detector, read_checkpoint_metadata
 from minicity_learning.synthetic import make_synthetic_dataset
-from minicity_learning.training import load_split, resolve_config, train_model
+from intersection_manager.models import ARCH_KEYS
+from minicity_common.params import ParameterError
+from minicity_learning.dataset_format import load_split
+from minicity_learning.training import load_train_config, resolve_config, train_model
 
 torch.set_num_threads(1)
 
@@ -38,9 +41,10 @@ def tiny_no_lane_shift(tmp_path_factory):
 
 def config(kind, **extra):
     epochs, lr = OVERFIT[kind]
+    no_dropout = {"dropout": 0.0} if "dropout" in ARCH_KEYS[kind] else {}
     return resolve_config(kind, overrides={"epochs": epochs, "lr": lr, "batch_size": 32, "patience": 1000,
-                                           "dropout": 0.0, "num_threads": 1, "progress": False, "restarts": 1,
-                                           **extra})
+                                           "num_threads": 1, "progress": False, "restarts": 1,
+                                           **no_dropout, **extra})
 
 
 @pytest.mark.parametrize("kind", ["lstm", "gru", "cfc", "mlp", "speed-mlp", "fft-mlp"])
@@ -103,3 +107,31 @@ def test_load_split_errors_name_the_file(tiny, tmp_path):
     np.savez(broken / "val.npz", **arrays)
     with pytest.raises(ValueError, match="expected"):
         load_split(broken, "val")
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["common"].update(learning_rate=0.1), r"train\.yaml:models/\w+: unknown key.*learning_rate"),
+    (lambda d: d["models"]["gru"].update(units=8), r"train\.yaml:models/gru: \['units'\] are not architecture keys"),
+    (lambda d: d["models"].update(transformer={}), r"train\.yaml:models: unknown model type.*transformer"),
+    (lambda d: d.update(optimiser={}), r"train\.yaml: unknown section.*optimiser"),
+    (lambda d: d["common"].pop("epochs"), r"train\.yaml:models/\w+: missing required parameter 'epochs'"),
+    (lambda d: d["common"].update(early_stopping="val_auc"), r"train\.yaml:models/\w+: early_stopping"),
+])
+def test_train_config_refuses_unknown_keys_naming_file_and_key(tmp_path, edit, message):
+    import yaml
+    from minicity_learning.training import DEFAULT_CONFIG
+
+    doc = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    edit(doc)
+    path = tmp_path / "train.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ParameterError, match=message):
+        load_train_config(path)
+
+
+def test_shipped_train_config_resolves_for_every_model():
+    doc = load_train_config()
+    for kind in doc["models"]:
+        cfg = resolve_config(kind)
+        assert cfg["kind"] == kind and set(cfg) >= {"seed", "epochs", "lr", "anchor"}
+        assert {k for k in cfg if k in ARCH_KEYS[kind]} == set(doc["models"][kind]) & set(ARCH_KEYS[kind])

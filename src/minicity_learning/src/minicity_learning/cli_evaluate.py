@@ -43,7 +43,8 @@ def run(args) -> int:
         for p in evaluation.write_plots(results, y, mode, args.plots):
             print(f"wrote {p}")
     if args.save_baselines:
-        from minicity_learning.training import load_manifest, load_split, load_train_config
+        from minicity_learning.dataset_format import load_manifest, load_split
+        from minicity_learning.training import load_train_config
 
         manifest = load_manifest(args.data)
         X_val, y_val, _ = load_split(args.data, "val")

@@ -5,11 +5,9 @@ Pipeline (each step prints and saves a summary in the output dir):
   windows  resample at ``rate_hz``, sliding windows of ``L`` (windows), label each window
            (dropped: unlabelled, spanning a label change, any pose near an intersection)
   split    train/val/test BY RUN (one bag x one vehicle), stratified by the run's mode, seeded
-  write    manifest.json + train/val/test.npz (format below), cached by inputs' hashes + params
+  write    manifest.json + train/val/test.npz, cached by inputs' hashes + params
 
-npz arrays: X float32 [N,L,3] (x m, y m, theta rad, world frame, oldest first), y uint8 [N]
-(1 = unsafe), mode uint8 [N] (index into failure_injection.modes.MODES), run int32 [N],
-t_end float64 [N] (s, time of the newest pose).
+The on-disk format (arrays, manifest, hashes, readers) is :mod:`minicity_learning.dataset_format`.
 """
 from __future__ import annotations
 
@@ -23,14 +21,14 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from failure_injection.modes import MODES, is_unsafe
-from minicity_learning.bagio import BagReadError, normalize_topic, read_bag
 from intersection_manager.windows import resample, sliding_windows, window_end_indices
+from minicity_common.params import load_params_yaml
+from minicity_learning.bagio import BagReadError, normalize_topic, read_bag
+from minicity_learning.dataset_format import (SPLITS, VERSION, empty_split, sha256_file, verified_manifest,
+                                              write_dataset)
 
-VERSION = 1
-SPLITS = ("train", "val", "test")
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "dataset.yaml"
 
 
@@ -51,9 +49,9 @@ class DatasetParams:
     split_fractions: dict = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
     seed: int = 0
 
-    def validate(self) -> None:
+    def validate(self, origin: str = "dataset parameters") -> None:
         def bad(name, why):
-            raise ValueError(f"dataset parameter {name}={getattr(self, name)!r}: {why}")
+            raise ValueError(f"{origin}: {name}={getattr(self, name)!r}: {why}")
         if int(self.L) != self.L or self.L < 2:
             bad("L", "must be an integer >= 2")
         if int(self.stride) != self.stride or self.stride < 1:
@@ -76,43 +74,12 @@ class DatasetParams:
 
     @classmethod
     def from_yaml(cls, path=DEFAULT_CONFIG, **overrides) -> "DatasetParams":
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"cannot read dataset config {path}: {exc}") from exc
-        known = set(cls.__dataclass_fields__)
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"dataset config {path}: unknown parameter(s) {sorted(unknown)}")
-        data.update({k: v for k, v in overrides.items() if v is not None})
-        params = cls(**data)
-        params.validate()
-        return params
+        return load_params_yaml(cls, path, "dataset config", overrides=overrides)
 
 
 def _topic_regex(template: str) -> re.Pattern:
     parts = normalize_topic(template).split("{car}")
     return re.compile("^" + "([^/]+)".join(re.escape(p) for p in parts) + "$")
-
-
-def sha256_file(path, block: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(block):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def arrays_sha256(splits: dict) -> str:
-    """Hash of the dataset arrays (split, key, dtype, shape, bytes), independent of zip metadata."""
-    h = hashlib.sha256()
-    for split in SPLITS:
-        for key in ("X", "y", "mode", "run", "t_end"):
-            a = np.ascontiguousarray(splits[split][key])
-            h.update(f"{split}/{key}/{a.dtype.str}/{a.shape}".encode())
-            h.update(a.tobytes())
-    return h.hexdigest()
 
 
 @dataclass
@@ -273,8 +240,7 @@ def split_runs(runs: list, fractions: dict, seed: int) -> dict:
 
 def _stack(runs: list, L: int) -> dict:
     if not runs:
-        return {"X": np.empty((0, L, 3), np.float32), "y": np.empty(0, np.uint8),
-                "mode": np.empty(0, np.uint8), "run": np.empty(0, np.int32), "t_end": np.empty(0)}
+        return empty_split(L)
     mode = np.concatenate([r.mode for r in runs]).astype(np.uint8)
     unsafe = np.array([is_unsafe(m) for m in MODES], dtype=np.uint8)
     return {
@@ -292,22 +258,9 @@ def _cache_key(inputs: list, params: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def load_split(out_dir, split: str) -> dict:
-    """The arrays of one split of a built dataset."""
-    with np.load(Path(out_dir) / f"{split}.npz") as data:
-        return {k: data[k] for k in data.files}
-
-
 def _cached_manifest(out_dir: Path, key: str):
-    try:
-        manifest = json.loads((out_dir / "manifest.json").read_text())
-        if manifest.get("cache_key") != key:
-            return None
-        if arrays_sha256({s: load_split(out_dir, s) for s in SPLITS}) != manifest.get("sha256"):
-            return None
-        return manifest
-    except (OSError, ValueError, KeyError):
-        return None
+    manifest = verified_manifest(out_dir) if (out_dir / "manifest.json").is_file() else None
+    return manifest if manifest is not None and manifest.get("cache_key") == key else None
 
 
 def build_dataset(bags, out_dir, params: DatasetParams | None = None, near_intersection=None,
@@ -376,15 +329,9 @@ def build_dataset(bags, out_dir, params: DatasetParams | None = None, near_inter
                            "hours_per_split": {s: round(sum(r.hours for r in splits[s]), 4) for s in SPLITS},
                            "windows_per_split": counts})
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for s in SPLITS:
-        np.savez(out_dir / f"{s}.npz", **arrays[s])
-    manifest = {
-        "version": VERSION, "L": int(params.L), "rate_hz": float(params.rate_hz), "modes": list(MODES),
-        "sha256": arrays_sha256(arrays), "inputs": inputs, "params": params_dict, "counts": counts,
-        "runs": runs_info, "skipped": skipped, "dropped": dict(dropped), "cache_key": key,
-    }
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    manifest = write_dataset(out_dir, arrays, params.L, params.rate_hz, {
+        "inputs": inputs, "params": params_dict, "counts": counts, "runs": runs_info, "skipped": skipped,
+        "dropped": dict(dropped), "cache_key": key})
     summary.step("write", {"dir": str(out_dir), "sha256": manifest["sha256"],
                            "windows": int(sum(len(a["y"]) for a in arrays.values())),
                            "seconds": round(time.perf_counter() - t0, 2), "skipped": len(skipped)})

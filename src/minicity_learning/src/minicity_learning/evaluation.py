@@ -17,7 +17,8 @@ import numpy as np
 from failure_injection.modes import MODES
 from intersection_manager.baselines import BASELINE_KINDS, ThresholdBaseline
 from intersection_manager.checkpoint import load_detector, shipped_model_files
-from minicity_learning.training import load_manifest, load_split, load_train_config
+from minicity_learning.dataset_format import load_manifest, load_split
+from minicity_learning.training import load_train_config
 
 CLASS_KEYS = ("periodic", "lane_shift", "manual", "speeding", "nominal")
 CLASS_TITLES = {"periodic": "Periodic", "lane_shift": "Lane Shift", "manual": "Manual",

@@ -10,14 +10,11 @@ controller, simulated at ``sim_hz`` and sampled at ``rate_hz``; each failure mod
 - manual: jerky joystick driving, random speed levels and steering impulses.
 
 Runs are split whole into train/val/test (no window of a run leaks into another split), then cut
-into sliding windows of L poses. The format matches what ``minicity dataset`` writes:
-``manifest.json`` plus ``{train,val,test}.npz`` with X [N,L,3] float32 (x, y, theta in the world
-frame, theta wrapped to [-pi, pi)), y uint8, mode uint8, run int32, t_end float64.
+into sliding windows of L poses, written by :func:`minicity_learning.dataset_format.write_dataset`
+(the format ``minicity dataset`` writes; theta wrapped to [-pi, pi)).
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from pathlib import Path
 
@@ -25,9 +22,7 @@ import numpy as np
 
 from failure_injection.modes import MODES, is_unsafe, mode_index
 from intersection_manager.windows import sliding_windows, wrap_angle
-
-SPLITS = ("train", "val", "test")
-DATASET_VERSION = 1
+from minicity_learning.dataset_format import SPLITS, empty_split, write_dataset
 
 
 def _road(rng: np.random.Generator):
@@ -101,17 +96,6 @@ def simulate_run(mode: str, rng: np.random.Generator, duration_s: float = 30.0,
     return np.asarray(out, dtype=np.float64)
 
 
-def dataset_sha256(arrays: dict[str, dict[str, np.ndarray]]) -> str:
-    """Hash of the dataset content (every split's arrays, in a fixed order)."""
-    digest = hashlib.sha256()
-    for split in SPLITS:
-        for name in ("X", "y", "mode", "run", "t_end"):
-            arr = np.ascontiguousarray(arrays[split][name])
-            digest.update(f"{split}/{name}/{arr.dtype.str}/{arr.shape}".encode())
-            digest.update(arr.tobytes())
-    return digest.hexdigest()
-
-
 def make_synthetic_dataset(out_dir, runs_per_split: dict | None = None, L: int = 20,
                            rate_hz: float = 2.0, duration_s: float = 30.0, stride: int = 2,
                            seed: int = 0, modes=MODES) -> Path:
@@ -144,21 +128,12 @@ def make_synthetic_dataset(out_dir, runs_per_split: dict | None = None, L: int =
                 parts["run"].append(np.full(n, run_id, np.int32))
                 parts["t_end"].append((np.arange(n) * stride + L - 1) / rate_hz)
                 run_id += 1
-        arrays[split] = {
-            "X": np.concatenate(parts["X"]) if parts["X"] else np.zeros((0, L, 3), np.float32),
-            "y": np.concatenate(parts["y"]) if parts["y"] else np.zeros(0, np.uint8),
-            "mode": np.concatenate(parts["mode"]) if parts["mode"] else np.zeros(0, np.uint8),
-            "run": np.concatenate(parts["run"]) if parts["run"] else np.zeros(0, np.int32),
-            "t_end": (np.concatenate(parts["t_end"]) if parts["t_end"] else np.zeros(0)).astype(np.float64),
-        }
+        arrays[split] = ({k: np.concatenate(v) for k, v in parts.items()} if parts["X"]
+                         else empty_split(L))
         counts[split] = {m: int((arrays[split]["mode"] == i).sum()) for i, m in enumerate(MODES)}
-        np.savez(out_dir / f"{split}.npz", **arrays[split])
-    manifest = {
-        "version": DATASET_VERSION, "L": int(L), "rate_hz": float(rate_hz), "modes": list(MODES),
-        "sha256": dataset_sha256(arrays), "counts": counts,
+    write_dataset(out_dir, arrays, L, rate_hz, {
+        "counts": counts,
         "source": {"generator": "minicity_learning.synthetic", "seed": int(seed),
                    "runs_per_split": runs_per_split, "duration_s": duration_s, "stride": stride,
-                   "modes": list(modes)},
-    }
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+                   "modes": list(modes)}})
     return out_dir

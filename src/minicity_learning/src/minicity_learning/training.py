@@ -1,9 +1,6 @@
-"""Training of the FailureNet networks and MLP baselines (a plain, readable loop), and dataset I/O.
+"""Training of the FailureNet networks and MLP baselines (a plain, readable loop).
 
-Dataset I/O (:func:`load_manifest`, :func:`load_split`) is the one place this package reads the
-dataset format written by ``minicity dataset``: a directory with ``manifest.json`` and
-``{train,val,test}.npz`` holding X float32 [N, L, 3], y uint8 [N], mode uint8 [N], run int32 [N],
-t_end float64 [N].
+Datasets are read with :mod:`minicity_learning.dataset_format` (the one definition of the format).
 
 Training: Adam on BCE-with-logits, minibatches in a seeded random order, early stopping on the
 validation loss (or accuracy) with the best weights restored, deterministic on CPU; optionally
@@ -15,120 +12,127 @@ import copy
 import json
 import math
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 import yaml
 
-from failure_injection.modes import MODES
+from intersection_manager.baselines import BASELINE_KINDS
 from intersection_manager.checkpoint import save_checkpoint
-from intersection_manager.models import FEATURIZER_OF, MODEL_KINDS, architecture_of, build_model
-from intersection_manager.preprocessing import Preprocessor
+from intersection_manager.models import ARCH_KEYS, FEATURIZER_OF, MODEL_KINDS, architecture_of, build_model
+from intersection_manager.preprocessing import ANCHORS, Preprocessor
+from minicity_common.params import ParameterError, params_from_dict, read_yaml_mapping, require_finite
+from minicity_learning.dataset_format import load_manifest, load_split
 
-SPLITS = ("train", "val", "test")
-ARRAYS = {"X": np.float32, "y": np.uint8, "mode": np.uint8, "run": np.int32, "t_end": np.float64}
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
-COMMON_KEYS = ("seed", "epochs", "batch_size", "lr", "weight_decay", "grad_clip", "patience",
-               "early_stopping", "num_threads", "deterministic", "anchor", "progress", "class_balance")
-
-
-# ----------------------------------------------------------------------------- dataset I/O
-
-def load_manifest(dataset_dir) -> dict:
-    """The dataset's ``manifest.json`` (checked: version 1, L, rate_hz, modes, sha256)."""
-    path = Path(dataset_dir) / "manifest.json"
-    if not Path(dataset_dir).is_dir():
-        raise FileNotFoundError(f"dataset directory not found: {dataset_dir}")
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing (is {dataset_dir} a dataset made by `minicity dataset`?)")
-    try:
-        manifest = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid json ({exc})") from None
-    if not isinstance(manifest, dict):
-        raise ValueError(f"{path}: expected a json object")
-    missing = [k for k in ("version", "L", "rate_hz", "modes", "sha256") if k not in manifest]
-    if missing:
-        raise ValueError(f"{path}: missing keys {missing}")
-    if manifest["version"] != 1:
-        raise ValueError(f"{path}: dataset format version {manifest['version']!r} not supported (expected 1)")
-    if list(manifest["modes"]) != list(MODES):
-        raise ValueError(f"{path}: modes {manifest['modes']} differ from failure_injection.modes.MODES {list(MODES)}")
-    if int(manifest["L"]) != manifest["L"] or manifest["L"] < 2 or not float(manifest["rate_hz"]) > 0:
-        raise ValueError(f"{path}: invalid L={manifest['L']!r} or rate_hz={manifest['rate_hz']!r}")
-    return manifest
-
-
-def load_split(dataset_dir, split: str, with_arrays: bool = False):
-    """(X float32 [N, L, 3], y uint8 [N], mode uint8 [N]) of one split; all five arrays as a dict
-    instead if ``with_arrays``. Errors name the file and the problem."""
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    manifest = load_manifest(dataset_dir)
-    path = Path(dataset_dir) / f"{split}.npz"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing split file")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            missing = [k for k in ARRAYS if k not in npz.files]
-            if missing:
-                raise ValueError(f"{path}: missing arrays {missing} (has {npz.files})")
-            arrays = {k: npz[k] for k in ARRAYS}
-    except ValueError:
-        raise
-    except Exception as exc:  # zipfile / npy header errors on truncated files
-        raise ValueError(f"{path}: unreadable npz ({type(exc).__name__}: {exc})") from None
-    X, n, L = arrays["X"], len(arrays["X"]), int(manifest["L"])
-    if X.ndim != 3 or X.shape[1:] != (L, 3):
-        raise ValueError(f"{path}: X has shape {X.shape}, expected [N, {L}, 3] (manifest L={L})")
-    for k, dtype in ARRAYS.items():
-        if arrays[k].dtype != dtype:
-            raise ValueError(f"{path}: {k} has dtype {arrays[k].dtype}, expected {np.dtype(dtype)}")
-        if k != "X" and arrays[k].shape != (n,):
-            raise ValueError(f"{path}: {k} has shape {arrays[k].shape}, expected ({n},)")
-    if not np.isfinite(X).all():
-        raise ValueError(f"{path}: X contains NaN or inf")
-    if n and (arrays["mode"].max() >= len(MODES) or arrays["y"].max() > 1):
-        raise ValueError(f"{path}: mode must index MODES (< {len(MODES)}) and y must be 0/1")
-    expected_y = (arrays["mode"] != 0).astype(np.uint8)
-    if not np.array_equal(arrays["y"], expected_y):
-        raise ValueError(f"{path}: labels y disagree with modes (y must be 1 exactly for non-nominal modes)")
-    if with_arrays:
-        return arrays
-    return X, arrays["y"], arrays["mode"]
 
 
 # ----------------------------------------------------------------------------- configuration
 
+TOP_SECTIONS = ("common", "models", "baselines")
+NUMBER_FIELDS = ("lr", "weight_decay", "grad_clip")
+INTEGER_FIELDS = {"seed": 0, "restarts": 1, "epochs": 1, "batch_size": 1, "patience": 1, "num_threads": 1}
+
+
+@dataclass
+class TrainParams:
+    """A model's resolved training config: ``common`` overlaid with ``models[kind]`` (units and
+    meaning in config/train.yaml). The architecture keys (``ARCH_KEYS[kind]``) are None unless set."""
+
+    seed: int
+    epochs: int
+    batch_size: int
+    lr: float
+    weight_decay: float
+    grad_clip: float
+    patience: int
+    early_stopping: str
+    num_threads: int
+    deterministic: bool
+    class_balance: bool
+    anchor: str
+    progress: bool
+    restarts: int = 1
+    kind: str = ""
+    hidden_size: int | None = None
+    decoder: list | None = None
+    dropout: float | None = None
+    units: int | None = None
+    motor_neurons: int | None = None
+    wiring_seed: int | None = None
+    hidden: list | None = None
+
+    def validate(self, origin: str = "training config") -> None:
+        for name, low in INTEGER_FIELDS.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ParameterError(f"{origin}: '{name}' must be an integer >= {low}, got {v!r}")
+        for name in NUMBER_FIELDS:
+            require_finite(origin, **{name: getattr(self, name)})
+            if getattr(self, name) < 0:
+                raise ParameterError(f"{origin}: '{name}' must be >= 0, got {getattr(self, name)!r}")
+            setattr(self, name, float(getattr(self, name)))
+        if not self.lr > 0:
+            raise ParameterError(f"{origin}: 'lr' must be > 0, got {self.lr!r}")
+        for name in ("deterministic", "class_balance", "progress"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{origin}: '{name}' must be true or false, got {getattr(self, name)!r}")
+        if self.early_stopping not in ("val_loss", "val_accuracy"):
+            raise ParameterError(f"{origin}: early_stopping must be val_loss or val_accuracy, "
+                                 f"got {self.early_stopping!r}")
+        if self.anchor not in ANCHORS:
+            raise ParameterError(f"{origin}: anchor must be one of {ANCHORS}, got {self.anchor!r}")
+        if self.kind:
+            stray = sorted(k for k in ARCH_FIELDS if getattr(self, k) is not None and k not in ARCH_KEYS[self.kind])
+            if stray:
+                raise ParameterError(f"{origin}: {stray} are not architecture keys of a {self.kind} model "
+                                     f"(those are {list(ARCH_KEYS[self.kind])})")
+
+    def as_config(self) -> dict:
+        """The plain dict the training loop reads and ``<kind>.train.yaml`` records (unset
+        architecture keys left out)."""
+        return {k: v for k, v in asdict(self).items() if not (k in ARCH_FIELDS and v is None)}
+
+
+ARCH_FIELDS = tuple(sorted({k for keys in ARCH_KEYS.values() for k in keys}))
+
+
 def load_train_config(path=None) -> dict:
-    """The raw train.yaml document (default: the package's config/train.yaml)."""
+    """The train.yaml document (default: the package's config/train.yaml), every section checked:
+    ``common`` + each ``models`` entry resolve to a valid :class:`TrainParams`, ``baselines`` name
+    known baselines. Unknown keys anywhere are an error naming the file and key."""
     path = Path(path) if path else DEFAULT_CONFIG
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"training config not found: {path}") from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: invalid yaml ({exc})") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("common"), dict) or not isinstance(doc.get("models"), dict):
-        raise ValueError(f"{path}: expected mappings `common` and `models`")
+    doc = read_yaml_mapping(path, "training config")
+    unknown = sorted(set(doc) - set(TOP_SECTIONS))
+    if unknown:
+        raise ParameterError(f"{path}: unknown section(s) {unknown}; known: {list(TOP_SECTIONS)}")
+    if not isinstance(doc.get("common"), dict) or not isinstance(doc.get("models"), dict):
+        raise ParameterError(f"{path}: expected mappings `common` and `models`")
+    stray = sorted(set(doc["models"]) - set(MODEL_KINDS))
+    if stray:
+        raise ParameterError(f"{path}:models: unknown model type(s) {stray}; known: {list(MODEL_KINDS)}")
+    stray = sorted(set(doc.get("baselines") or {}) - set(BASELINE_KINDS))
+    if stray:
+        raise ParameterError(f"{path}:baselines: unknown baseline(s) {stray}; known: {list(BASELINE_KINDS)}")
+    for kind in doc["models"]:
+        _resolve(doc, path, kind)
     return doc
 
 
+def _resolve(doc: dict, path, kind: str, overrides: dict | None = None) -> TrainParams:
+    values = {**doc["common"], **(doc["models"].get(kind) or {}), "kind": kind}
+    return params_from_dict(TrainParams, values, f"{path}:models/{kind}", overrides=overrides)
+
+
 def resolve_config(kind: str, config_path=None, overrides: dict | None = None) -> dict:
-    """``common`` overlaid with ``models[kind]`` and then ``overrides`` (e.g. seed/epochs from the CLI)."""
+    """``common`` overlaid with ``models[kind]`` and then ``overrides`` (e.g. seed/epochs from the
+    CLI; None values keep the file's), as the dict the training loop reads."""
     if kind not in MODEL_KINDS:
         raise ValueError(f"unknown model type {kind!r}; expected one of {', '.join(MODEL_KINDS)}")
-    doc = load_train_config(config_path)
-    resolved = {**doc["common"], **(doc["models"].get(kind) or {}),
-                **{k: v for k, v in (overrides or {}).items() if v is not None}}
-    missing = [k for k in COMMON_KEYS if k not in resolved]
-    if missing:
-        raise ValueError(f"{config_path or DEFAULT_CONFIG}: missing training keys {missing}")
-    if resolved["early_stopping"] not in ("val_loss", "val_accuracy"):
-        raise ValueError(f"early_stopping must be val_loss or val_accuracy, got {resolved['early_stopping']!r}")
-    resolved["kind"] = kind
-    return resolved
+    path = Path(config_path) if config_path else DEFAULT_CONFIG
+    return _resolve(load_train_config(path), path, kind, overrides).as_config()
 
 
 def set_determinism(seed: int, num_threads: int, deterministic: bool = True) -> None:
