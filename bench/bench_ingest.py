@@ -13,11 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-for sub in ("src/failure_injection/src", "src/intersection_manager/src"):
-    sys.path.insert(0, str(ROOT / sub))
-
-from minicity_learning.bagio import BagWriter, read_pose_streams  # noqa: E402
+from minicity_common.geometry import yaw_from_quaternion
+from minicity_learning.bagio import BagWriter, read_pose_streams
 
 N_CARS = 4
 RATE_HZ = 100.0
@@ -49,7 +46,7 @@ def read_with_rosbag(path: Path) -> int:
     with rosbag.Bag(str(path)) as bag:
         for topic, msg, _ in bag.read_messages():
             p, q = msg.pose.position, msg.pose.orientation
-            yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+            yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
             out.setdefault(topic, []).append((msg.header.stamp.to_sec(), p.x, p.y, yaw))
     return sum(len(v) for v in out.values())
 

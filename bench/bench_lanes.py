@@ -1,20 +1,16 @@
 """Lane detection fps (rendered and real 640x480 frames) and camera renderer fps, one thread."""
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from minicity_autonomy.lane_detection import LaneDetector
+from minicity_common.map import load_map
+from minicity_sim.camera import CameraModel, CameraRenderer, load_render_params
+
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("minicity_sim", "minicity_autonomy"):
-    sys.path.insert(0, str(ROOT / "src" / pkg / "src"))
-
-from minicity_autonomy.lane_detection import LaneDetector  # noqa: E402
-from minicity_sim.camera import CameraModel, CameraRenderer, load_render_params  # noqa: E402
-from minicity_common.map import load_map  # noqa: E402
-
-REAL = Path("/work/shared/external/lane_images")
+REAL = ROOT.parent / "shared" / "external" / "lane_images"   # the shared data beside the checkout
 REAL_SETS = {"udacity": "udacity*/test_images/*.jpg", "duckietown": "duckietown/*/*.*g",
              "deeppicar": "deeppicar/frames_every10th/*.png"}
 
@@ -44,10 +40,13 @@ def bench():
     det = LaneDetector("minicity", cam)
     rows.append({"benchmark": "lanes", "metric": "detection fps, rendered 640x480 (minicity, with homography)",
                  "value": round(_fps(det.detect, rendered), 1), "unit": "frames/s", "target": ">= 300"})
+    if not REAL.is_dir():
+        raise FileNotFoundError(f"{REAL} is missing: the real-image rows read the shared lane images "
+                                "in ../shared/external/lane_images")
     for name, pattern in REAL_SETS.items():
         files = sorted(REAL.glob(pattern))
         if not files:
-            continue
+            raise FileNotFoundError(f"no {name} images matching {REAL / pattern}")
         frames = [cv2.resize(cv2.imread(str(f)), (640, 480), interpolation=cv2.INTER_AREA) for f in files]
         det = LaneDetector(name)
         rows.append({"benchmark": "lanes", "metric": f"detection fps, real {name} resized to 640x480",

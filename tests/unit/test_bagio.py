@@ -11,9 +11,18 @@ from rosbags.rosbag1 import Reader, Writer
 from minicity_learning.bagio import (
     BagReadError, BagWriter, build_typestore, genmsg_definition, read_bag, read_label_timelines,
     read_messages, read_pose_streams)
+from minicity_experiments.ros_session import ROOT
 
-BAGS = Path("/work/shared/external/bags")
-needs_bags = pytest.mark.skipif(not BAGS.is_dir(), reason="third-party bags not available")
+BAGS = ROOT.parent / "shared" / "external" / "bags"   # the shared data beside the checkout
+needs_bags = pytest.mark.usefixtures("third_party_bags")
+
+
+@pytest.fixture
+def third_party_bags(shared_dir):
+    """The real third-party bags; a missing directory fails the test (never skips it)."""
+    if not BAGS.is_dir():
+        pytest.fail(f"{BAGS} is missing: these tests read the real third-party bags in ../shared/external/bags")
+    return BAGS
 
 
 def index_counts(path):

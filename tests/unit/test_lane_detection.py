@@ -11,8 +11,19 @@ from minicity_autonomy.lane_detection import (LaneDetector, lane_center_from_det
                                               load_profile)
 from minicity_sim.camera import CameraModel, CameraRenderer
 
+from minicity_experiments.ros_session import ROOT
+
 LANE_WIDTH = 0.37
-REAL = Path("/work/shared/external/lane_images")
+REAL = ROOT.parent / "shared" / "external" / "lane_images"   # the shared data beside the checkout
+needs_real_images = pytest.mark.usefixtures("real_lane_images")
+
+
+@pytest.fixture
+def real_lane_images(shared_dir):
+    """The real lane images; a missing directory fails the test (never skips it)."""
+    if not REAL.is_dir():
+        pytest.fail(f"{REAL} is missing: these tests read the real lane images in ../shared/external/lane_images")
+    return REAL
 ANNOTATIONS = Path(__file__).resolve().parents[1] / "data" / "lane_annotations.yaml"
 
 
@@ -143,7 +154,7 @@ def _annotations():
     return data["tol_frac"], data["images"]
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason="real lane images not available")
+@needs_real_images
 @pytest.mark.parametrize("entry", _annotations()[1], ids=lambda e: Path(e["path"]).name)
 def test_real_images_match_hand_annotations(entry):
     tol_frac = _annotations()[0]
@@ -165,7 +176,7 @@ def test_real_images_match_hand_annotations(entry):
     assert checked and frame.confidence > 0.2
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason="real lane images not available")
+@needs_real_images
 @pytest.mark.parametrize("profile", ["udacity", "duckietown", "deeppicar"])
 def test_real_profiles_see_nothing_on_black(profile):
     frame = LaneDetector(profile).detect(np.zeros((480, 640, 3), np.uint8))
