@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 from failure_injection.modes import FAILURE_MODES
+from minicity_learning.recorded_paths import recorded_path
 
 DEFAULT_METHODS = ("lstm", "cfc", "gru", "mlp", "speed-threshold", "fft-threshold", "kalman")
 
@@ -71,7 +72,7 @@ def run(args) -> int:
                                       "scored at 1 Hz, intersection excluded)")
     print(table)
     if args.json:
-        Path(args.json).write_text(json.dumps({"methods": results, "sessions": [s.bag for s in sessions]}, indent=2))
+        Path(args.json).write_text(json.dumps({"methods": results, "sessions": [recorded_path(s.bag) for s in sessions]}, indent=2))
     if args.markdown:
         Path(args.markdown).write_text(table)
     if args.plots:

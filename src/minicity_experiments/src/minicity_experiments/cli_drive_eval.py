@@ -11,6 +11,7 @@ from collections import Counter
 from pathlib import Path
 
 from failure_injection.modes import MODES
+from minicity_learning.recorded_paths import recorded_path
 
 
 def add_arguments(parser):
@@ -75,7 +76,7 @@ def run(args) -> int:
     bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=args.rtf, seed=args.seed,
                            map_name=args.map, camera=not args.no_camera, intersection=intersection)
     result = evaluate_bag(bags[0], load_map(args.map), [n for n, _ in cars])
-    result.update(bag=str(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
+    result.update(bag=recorded_path(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
     if args.intersection:
         from minicity_learning.bagio import read_messages
         releases = list(read_messages(bags[0], "/intersection/release")) if "/intersection/release" in \

@@ -9,6 +9,7 @@ after the intersection) and those within ``collision_exclusion_s`` of a car-car 
 """
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -155,7 +156,7 @@ def plot_timeline(session: Session, label: str, out_png, title=None):
         ax.set_ylabel(vid)
         ax.legend(loc="center right", fontsize=7)
     axes[-1, 0].set_xlabel("time [s] (grey: inside the intersection box)")
-    fig.suptitle(title or f"{label}: {session.bag}")
+    fig.suptitle(title or f"{label}: {Path(session.bag).name}")
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)

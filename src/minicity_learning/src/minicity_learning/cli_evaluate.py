@@ -23,6 +23,7 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from minicity_learning import evaluation
+    from minicity_learning.recorded_paths import recorded_path
     from intersection_manager.baselines import ThresholdBaseline
 
     try:
@@ -31,7 +32,7 @@ def run(args) -> int:
     except (FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"minicity evaluate: {exc}", file=sys.stderr)
         return 1
-    table = evaluation.markdown_table(results, notes, f"FailureNet accuracy [%] on the test split of {args.data}")
+    table = evaluation.markdown_table(results, notes, f"FailureNet accuracy [%] on the test split of {recorded_path(args.data)}")
     print(table)
     if args.json:
         print(f"wrote {evaluation.write_json(results, args.json)}")

@@ -25,6 +25,7 @@ from intersection_manager.models import ARCH_KEYS, FEATURIZER_OF, MODEL_KINDS, a
 from intersection_manager.preprocessing import ANCHORS, Preprocessor
 from minicity_common.params import ParameterError, params_from_dict, read_yaml_mapping, require_finite
 from minicity_learning.dataset_format import load_manifest, load_split
+from minicity_learning.recorded_paths import recorded_path
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
 
@@ -268,7 +269,7 @@ def train_model(kind: str, dataset_dir, out_dir, config: dict | None = None) -> 
                "seconds": round(sum(r["seconds"] for r in runs), 3),
                "train_loss": train_loss, "train_accuracy": train_acc, "val_loss": val_loss,
                "val_accuracy": val_acc, "seed": best["seed"], "n_train": len(t_train), "n_val": len(t_val),
-               "dataset": str(dataset_dir),
+               "dataset": recorded_path(dataset_dir),
                "restarts": [{"seed": r["seed"], "best_epoch": r["best_epoch"], "val_score": list(r["key"])}
                             for r in runs]}
     out_dir = Path(out_dir)
