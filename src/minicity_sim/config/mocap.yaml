@@ -7,5 +7,5 @@ dropout_rate_per_s: 0.05               # 1/s, expected dropout starts per car pe
 dropout_duration_s: [0.05, 0.3]        # s, [min, max] of a dropout's uniform duration (default [0.05, 0.3])
 body_offset_x_m: 0.165                 # m, rigid-body origin ahead of the rear axle along the car's x
                                        # (default 0.165: mid-wheelbase, where the markers sit)
-topic_template: /vrpn_client_node/{car}/pose   # PoseStamped topic per car (vrpn_client_ros convention)
+topic_template: /vrpn_client_node/{car}/pose   # PoseStamped topic per car (default: the vrpn_client_ros convention)
 frame_id: world                        # frame of the published poses (default world)

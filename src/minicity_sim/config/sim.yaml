@@ -1,9 +1,13 @@
-# SIL world node (nodes/sim). Vehicle and mocap parameters are in vehicle.yaml and mocap.yaml.
+# SIL world node (nodes/sim, minicity_sim.node_params.SimNodeParams). Vehicle and mocap parameters are
+# in vehicle.yaml and mocap.yaml (loaded under ~vehicle and ~mocap). Unknown keys stop the node.
+cars: 2                  # number of cars (car1..carN) or a list of names (default 2; sil.launch arg cars)
+map: minicity            # map name (minicity_common/config/maps/NAME.yaml) or a yaml path (default minicity)
+seed: 0                  # rng seed of spawn placement and mocap noise (default 0)
+spawn: []                # optional [lane_id, s in m] per car; [] = seeded spread over the map's lanes (default [])
 dt: 0.01                 # s, world step (default 0.01 = 100 Hz; a multiple of vehicle integration_dt)
 real_time_factor: 1.0    # sim s per wall s on sim time (default 1.0; 0 = as fast as possible)
-seed: 0                  # rng seed of spawn placement and mocap noise (default 0)
 perception:              # the lidar stand-in: other cars a car's own sensors see
   range_m: 3.0           # m, sensing range (default 3.0)
   fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)
   rate: 10.0             # Hz, publication rate of perceived_cars (default 10)
-duration: 0.0             # s of sim time after which the simulator exits (default 0 = run forever)
+duration: 0.0            # s of sim time after which the simulator exits (default 0 = run forever)

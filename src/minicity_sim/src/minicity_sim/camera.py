@@ -5,46 +5,50 @@ shared with the car's lane detector.
 """
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from minicity_common.camera_model import (DEFAULT_EXTRINSICS, DEFAULT_INTRINSICS, CameraModel,  # noqa: F401
-                                          load_calibration_yaml)
+from minicity_common.camera_model import DEFAULT_EXTRINSICS, DEFAULT_INTRINSICS, CameraModel  # noqa: F401
+from minicity_common.params import ParameterError, load_params_yaml, params_from_dict
 
 DEFAULT_RENDER = Path(__file__).resolve().parents[2] / "config" / "camera" / "render.yaml"
 
 
 # ====================================================================== renderer
-_DEFAULT_RENDER = {
-    "texture_resolution_m": 0.005,   # m per texture pixel of the pre-rendered top-down floor
-    "texture_margin_m": 1.0,         # m of floor around the markings' bounding box
-    "floor_bgr": [88, 90, 92],       # floor colour
-    "floor_texture_std": 6.0,        # std dev (grey levels) of the static floor grain
-    "white_bgr": [235, 235, 235],
-    "yellow_bgr": [30, 200, 235],
-    "stop_bgr": [235, 235, 235],
-    "background_bgr": [150, 140, 130],   # wall/sky above the horizon and beyond max_range_m
-    "max_range_m": 6.0,              # m, ground farther than this is drawn as background
-    "dash_length_m": 0.10,           # m, painted dash of a dashed marking
-    "dash_gap_m": 0.10,              # m, gap between dashes
-    "gain_range": [0.8, 1.2],        # multiplicative lighting, sampled per frame
-    "offset_range": [-15.0, 15.0],   # grey levels added, sampled per frame
-    "blur_sigma_range": [0.0, 1.0],  # px, Gaussian blur sigma sampled per frame (0 = none)
-    "noise_std": 3.0,                # grey levels, per-pixel Gaussian noise
-    "noise_bank": 4,                 # pre-generated noise frames (rendering speed)
-    "seed": 0,                       # rng seed of the per-frame variation
-}
+@dataclass
+class RenderParams:
+    """Renderer parameters (units and defaults documented in config/camera/render.yaml)."""
+
+    texture_resolution_m: float = 0.005   # m per texture pixel of the pre-rendered top-down floor
+    texture_margin_m: float = 1.0         # m of floor around the markings' bounding box
+    floor_bgr: list = field(default_factory=lambda: [88, 90, 92])   # floor colour
+    floor_texture_std: float = 6.0        # std dev (grey levels) of the static floor grain
+    white_bgr: list = field(default_factory=lambda: [235, 235, 235])
+    yellow_bgr: list = field(default_factory=lambda: [30, 200, 235])
+    stop_bgr: list = field(default_factory=lambda: [235, 235, 235])
+    background_bgr: list = field(default_factory=lambda: [150, 140, 130])   # above the horizon / beyond max_range_m
+    max_range_m: float = 6.0              # m, ground farther than this is drawn as background
+    dash_length_m: float = 0.10           # m, painted dash of a dashed marking
+    dash_gap_m: float = 0.10              # m, gap between dashes
+    gain_range: list = field(default_factory=lambda: [0.8, 1.2])        # multiplicative lighting, per frame
+    offset_range: list = field(default_factory=lambda: [-15.0, 15.0])   # grey levels added, per frame
+    blur_sigma_range: list = field(default_factory=lambda: [0.0, 1.0])  # px, Gaussian blur sigma per frame
+    noise_std: float = 3.0                # grey levels, per-pixel Gaussian noise
+    noise_bank: int = 4                   # pre-generated noise frames (rendering speed)
+    seed: int = 0                         # rng seed of the per-frame variation
+
+    def validate(self, origin: str = "CameraRenderer") -> None:
+        if not (isinstance(self.texture_resolution_m, (int, float)) and self.texture_resolution_m > 0):
+            raise ParameterError(f"{origin}: texture_resolution_m must be > 0, got {self.texture_resolution_m}")
 
 
 def load_render_params(path=DEFAULT_RENDER) -> dict:
-    """Renderer parameters from yaml, defaults filled in; unknown keys are an error."""
-    data = load_calibration_yaml(path)
-    unknown = set(data) - set(_DEFAULT_RENDER)
-    if unknown:
-        raise ValueError(f"render config {path}: unknown keys {sorted(unknown)}")
-    return {**_DEFAULT_RENDER, **data}
+    """Renderer parameters from yaml as the dict :class:`CameraRenderer` takes (defaults filled in;
+    unknown keys are an error naming the file and key)."""
+    return asdict(load_params_yaml(RenderParams, path, "render config"))
 
 
 class CameraRenderer:
@@ -58,15 +62,10 @@ class CameraRenderer:
 
     def __init__(self, camera_model: CameraModel, markings, params: dict | None = None):
         self.camera = camera_model
-        unknown = set(params or {}) - set(_DEFAULT_RENDER)
-        if unknown:
-            raise ValueError(f"CameraRenderer: unknown params {sorted(unknown)}")
-        self.params = p = {**_DEFAULT_RENDER, **(params or {})}
+        self.params = p = asdict(params_from_dict(RenderParams, params, "CameraRenderer"))
         self.rng = np.random.default_rng(p["seed"])
         markings = list(markings)
         res = float(p["texture_resolution_m"])
-        if res <= 0:
-            raise ValueError(f"CameraRenderer: texture_resolution_m must be > 0, got {res}")
         if markings:
             allpts = np.vstack([np.asarray(m.points, dtype=float).reshape(-1, 2) for m in markings])
             lo, hi = allpts.min(axis=0) - p["texture_margin_m"], allpts.max(axis=0) + p["texture_margin_m"]

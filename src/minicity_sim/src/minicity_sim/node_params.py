@@ -1,0 +1,85 @@
+"""Parameters of the SIL nodes (``nodes/sim``, ``nodes/camera_sim``), loaded with minicity_common.params.
+
+Units and defaults are documented in config/sim.yaml (with vehicle.yaml under ``~vehicle`` and
+mocap.yaml under ``~mocap``) and config/camera_sim.yaml (with camera/render.yaml under ``~render``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from minicity_common.params import ParameterError, require_finite
+from minicity_sim.camera import RenderParams
+from minicity_sim.mocap import MocapParams
+from minicity_sim.vehicle import VehicleParams
+
+
+def car_names(cars, origin: str) -> list:
+    """``cars`` as the nodes take it (a count, or a list of names) -> the list of car names."""
+    if isinstance(cars, int) and not isinstance(cars, bool) and cars >= 1:
+        return [f"car{i + 1}" for i in range(cars)]
+    if isinstance(cars, (list, tuple)) and cars and all(isinstance(c, str) and c for c in cars):
+        if len(set(cars)) != len(cars):
+            raise ParameterError(f"{origin}: 'cars' lists a name twice: {list(cars)}")
+        return list(cars)
+    raise ParameterError(f"{origin}: 'cars' must be a count >= 1 or a list of names, got {cars!r}")
+
+
+@dataclass
+class PerceptionParams:
+    """The lidar stand-in of ``nodes/sim``: other cars a car's own sensors see."""
+
+    range_m: float = 3.0
+    fov_rad: float = 2.1
+    rate: float = 10.0
+
+    def validate(self, origin: str = "perception") -> None:
+        require_finite(origin, range_m=self.range_m, fov_rad=self.fov_rad, rate=self.rate)
+        for name in ("range_m", "fov_rad", "rate"):
+            if getattr(self, name) <= 0:
+                raise ParameterError(f"{origin}: '{name}' must be > 0, got {getattr(self, name)!r}")
+
+
+@dataclass
+class SimNodeParams:
+    """Private parameters of ``nodes/sim``."""
+
+    cars: object = 2                    # count, or list of names
+    map: str = "minicity"               # map name or yaml path
+    seed: int = 0
+    duration: float = 0.0               # s of sim time, 0 = run forever
+    dt: float = 0.01                    # s, world step
+    real_time_factor: float = 1.0       # sim s per wall s on sim time, 0 = as fast as possible
+    spawn: list = field(default_factory=list)     # optional [lane_id, s] per car
+    perception: PerceptionParams = field(default_factory=PerceptionParams)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    mocap: MocapParams = field(default_factory=MocapParams)
+
+    def validate(self, origin: str = "sim") -> None:
+        self.names = car_names(self.cars, origin)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"{origin}: 'seed' must be an integer >= 0, got {self.seed!r}")
+        require_finite(origin, duration=self.duration, dt=self.dt, real_time_factor=self.real_time_factor)
+        if self.dt <= 0 or self.duration < 0 or self.real_time_factor < 0:
+            raise ParameterError(f"{origin}: need dt > 0, duration >= 0, real_time_factor >= 0 "
+                                 f"(got {self.dt}, {self.duration}, {self.real_time_factor})")
+        if not isinstance(self.spawn, list) or not all(isinstance(s, (list, tuple)) and len(s) == 2
+                                                      for s in self.spawn):
+            raise ParameterError(f"{origin}: 'spawn' must be a list of [lane_id, s] per car, got {self.spawn!r}")
+
+
+@dataclass
+class CameraSimParams:
+    """Private parameters of ``nodes/camera_sim``."""
+
+    intrinsics: str                     # camera_info yaml path
+    extrinsics: str                     # mount yaml path (x y z roll pitch yaw in base_link)
+    cars: object = 2
+    map: str = "minicity"
+    rate: float = 15.0                  # Hz, frames per car
+    render: RenderParams = field(default_factory=RenderParams)
+
+    def validate(self, origin: str = "camera_sim") -> None:
+        self.names = car_names(self.cars, origin)
+        require_finite(origin, rate=self.rate)
+        if self.rate <= 0:
+            raise ParameterError(f"{origin}: 'rate' must be > 0 Hz, got {self.rate!r}")
