@@ -11,7 +11,7 @@ EXPECTED = {
     "sil.launch": {"/minicity_sim", "/camera_sim"},
     "car.launch": {"/car1/failure_manager", "/car1/lane_detector", "/car1/autonomy", "/car1/noisy_driver",
                    "/car1/command_mux"},
-    "intersection.launch": {"/failure_detector", "/reservation_manager"},
+    "intersection.launch": {"/failure_detector", "/reservation_manager"},   # with vehicles:=[car1] (required)
     "record.launch": {"/recorder"},
     "minicity_sil.launch": {"/minicity_sim", "/car1/autonomy", "/car2/command_mux", "/failure_detector"},
 }
@@ -19,7 +19,8 @@ EXPECTED = {
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_launch_file_parses_and_names_its_nodes(name):
-    out = subprocess.run(["roslaunch", "--nodes", str(ROOT / "launch" / name)], capture_output=True, text=True)
+    args = ["vehicles:=[car1]"] if name == "intersection.launch" else []
+    out = subprocess.run(["roslaunch", "--nodes", str(ROOT / "launch" / name), *args], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert EXPECTED[name] <= set(out.stdout.split())
 

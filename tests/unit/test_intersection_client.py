@@ -44,3 +44,66 @@ def test_warning_stops_before_but_not_inside_the_box_and_times_out():
     c.on_warning(12.0, True)
     c.on_warning(12.2, False)
     assert not c.safety_stop(12.3, plan(1.0))
+
+
+def test_without_any_heartbeat_the_all_way_stop_applies_as_before():
+    c = IntersectionClient()
+    req = c.step(1.0, plan(1.0), 0.3)
+    c.on_unavailable()
+    assert req is not None and c.permission(100.0) is None and c.take_log() == []
+
+
+def test_heartbeat_loss_holds_at_the_line_then_all_way_stop_once_gone_for_good():
+    c = IntersectionClient(ClientParams(heartbeat_timeout=1.5, manager_gone_s=30.0))
+    for t in (0.0, 0.5, 1.0):
+        c.on_heartbeat(t, "reservations")
+        c.on_heartbeat(t, "detector")
+    req = c.step(1.0, plan(1.0), 0.3)
+    c.on_reply(req, True, 3, valid_until=20.0)
+    assert c.permission(2.0) is True
+    c.on_heartbeat(2.0, "reservations")                # the detector fell silent at 1.0 s
+    assert c.permission(2.4) is True                     # 1.4 s of silence: not yet
+    assert c.permission(2.6) is False and c.grant is None  # lost: the grant is dropped, hold at the line
+    assert c.step(3.0, plan(0.9), 0.3) is None           # nobody to ask while lost
+    log = c.take_log()
+    assert len(log) == 1 and "detector" in log[0] and "holding" in log[0]
+    assert c.permission(30.9) is False                   # still within manager_gone_s of the loss
+    assert c.permission(31.1) is None                    # gone for good: all-way stop
+    assert "all-way-stop" in c.take_log()[0]
+
+
+def test_a_restarted_detector_counts_only_once_ready_and_a_car_inside_drives_on():
+    c = IntersectionClient(ClientParams(heartbeat_timeout=1.5))
+    c.on_heartbeat(0.0, "detector", ready=False)         # first start: warming up is fine
+    c.on_heartbeat(0.0, "reservations")
+    assert c.intersection_state(0.5) == "ok"
+    assert c.intersection_state(2.0) == "lost"
+    c.on_heartbeat(5.0, "detector", ready=False)         # respawned, windows refilling
+    c.on_heartbeat(5.0, "reservations")
+    assert c.intersection_state(5.1) == "lost" and c.permission(5.1) is False
+    c.on_heartbeat(6.0, "detector", ready=True)
+    c.on_heartbeat(6.0, "reservations")
+    assert c.intersection_state(6.1) == "ok"
+    assert "back" in c.take_log()[-1]
+    c.step(7.0, plan(0.0, inside="I0"), 0.3)
+    assert not c.safety_stop(9.0, plan(0.0, inside="I0"))  # never stop inside the box
+
+
+def test_a_warned_car_stays_stopped_when_the_intersection_is_lost():
+    c = IntersectionClient(ClientParams(warning_timeout=1.5, heartbeat_timeout=1.5, manager_gone_s=30.0))
+    c.on_heartbeat(10.0, "reservations")
+    c.on_heartbeat(10.0, "detector")
+    c.on_warning(10.0, True)
+    assert c.safety_stop(11.0, plan(0.8))
+    # the detector dies at 10.0 s: no refresh, no "cleared"; today the warning would time out at 11.5 s
+    c.on_heartbeat(11.0, "reservations")
+    c.on_heartbeat(12.0, "reservations")
+    assert c.safety_stop(12.0, plan(0.8)) and c.safety_stop(25.0, plan(0.8))
+    assert not c.safety_stop(41.0, plan(0.8))            # gone for good: the all-way stop takes over
+    # a warning that had long timed out before a loss does not stop a car later
+    d = IntersectionClient(ClientParams(warning_timeout=1.5, heartbeat_timeout=1.5))
+    d.on_heartbeat(0.0, "reservations")
+    d.on_warning(0.0, True)
+    for t in range(1, 10):
+        d.on_heartbeat(float(t), "reservations")
+    assert not d.safety_stop(12.0, plan(0.8)) and d.intersection_state(12.0) == "lost"

@@ -150,15 +150,19 @@ def test_parameter_mismatch_with_the_detector_is_refused():
 
 
 def test_params_yaml_defaults_and_errors(tmp_path):
-    p = OnlineDetectorParams.from_yaml()
+    from intersection_manager.intersection_step import load_detector_params
+
+    p = load_detector_params()
+    assert isinstance(p, OnlineDetectorParams)
     assert (p.L, p.rate_hz, p.threshold, p.intersection_id) == (20, 2.0, 0.5, "I0")
+    assert (p.bridge_gap_s, p.frame_id) == (1.0, "world")
     bad = tmp_path / "fd.yaml"
     bad.write_text("threshold: 1.5\n")
     with pytest.raises(ValueError, match=r"fd.yaml.*threshold"):
-        OnlineDetectorParams.from_yaml(bad)
+        load_detector_params(bad)
     bad.write_text("clear_after_tick: 3\n")
-    with pytest.raises(ValueError, match="unknown parameter"):
-        OnlineDetectorParams.from_yaml(bad)
+    with pytest.raises(ValueError, match=r"fd.yaml.*unknown key.*clear_after_tick"):
+        load_detector_params(bad)
 
 
 # ---- warnings --------------------------------------------------------------------------------

@@ -246,14 +246,16 @@ def test_signal_state_green_red_warning(city):
 
 
 def test_params_from_yaml_and_bad_values(tmp_path):
-    p = ReservationParams.from_yaml()
+    from intersection_manager.intersection_step import load_reservation_params
+
+    p = load_reservation_params()
     assert p.tile_size_m == 0.1 and p.temporal_buffer_s == 0.5
     bad = tmp_path / "r.yaml"
     bad.write_text("tile_size_m: -1\n")
     with pytest.raises(ValueError, match=r"r.yaml.*tile_size_m"):
-        ReservationParams.from_yaml(bad)
+        load_reservation_params(bad)
     bad.write_text("tile_sise_m: 0.1\n")
-    with pytest.raises(ValueError, match="unknown parameter.*tile_sise_m"):
-        ReservationParams.from_yaml(bad)
+    with pytest.raises(ValueError, match=r"r.yaml.*unknown key.*tile_sise_m"):
+        load_reservation_params(bad)
     with pytest.raises(KeyError, match="no intersection 'I9'"):
         ReservationManager(load_map("minicity"), "I9")

@@ -12,11 +12,23 @@ threshold: 0.5
 L: 20
 # Pose sampling rate of the windows; must match the model [Hz]. Default 2.0.
 rate_hz: 2.0
-# A step between raw mocap poses longer than this is a dropout: that vehicle's buffer is reset
-# (no gap is ever fed to the network) [s]. Default 0.5.
+# A step between raw mocap poses longer than this is a dropout (the dataset splits its windows
+# there) [s]. Default 0.5.
 max_gap_s: 0.5
-# Rate of detector ticks (one batched inference over all vehicles per tick) [Hz]. Default 2.0.
-tick_rate_hz: 2.0
+# Online, a dropout (or a burst of dropped NaN/invalid poses) up to this long is bridged by
+# interpolation and counted, so a car's window and flag survive it; a longer one resets that car's
+# window [s]. Default 1.0; equal to max_gap_s resets on every dropout.
+bridge_gap_s: 1.0
+# "Now" is the ROS clock (sim or wall), never the data: a pose stamped more than this after now is
+# dropped and counted for its car only [s]. Default 0.5.
+future_tolerance_s: 0.5
+# A pose stamped more than this before now is dropped and counted for its car [s]. Default 1.0.
+max_age_s: 1.0
+# Mocap validation: header.frame_id must be this frame (REP-105). Default world.
+frame_id: world
+# Mocap validation: a quaternion whose norm differs from 1 by more than this (e.g. all zeros) is
+# dropped and counted [-]. Default 0.01.
+quaternion_tolerance: 0.01
 # A vehicle with no accepted pose for this long gets no estimate (its window is not current) [s]. Default 1.0.
 stale_s: 1.0
 # A vehicle with no accepted pose for this long is forgotten (buffer and counters dropped) [s]. Default 30.0.
@@ -49,3 +61,20 @@ standing_clear_ticks: 20
 intersection_id: I0
 # Map name given to minicity_common.map.load_map. Default minicity.
 map_name: minicity
+
+# ---- node only (nodes/failure_detector) ----------------------------------------------------------
+# Vehicle ids to watch: required and non-empty (intersection.launch passes the session's cars);
+# the detector never watches a vehicle outside this list. Default [] (refused: the node exits).
+vehicles: []
+# Mocap pose topic of a car ({car} is replaced by the vehicle id). Default /vrpn_client_node/{car}/pose.
+mocap_topic_template: /vrpn_client_node/{car}/pose
+# After a new 2 Hz sample, wait this long for the other cars' poses of the same mocap frame before
+# the batched inference [s]. Default 0.002.
+batch_window: 0.002
+# Topic of the failure estimates. Default /intersection/failure_estimates.
+estimates_topic: /intersection/failure_estimates
+# Send intersection warnings to the cars (false: a second detector evaluated side by side). Default true.
+send_warnings: true
+# Rate of the detector heartbeat /intersection/detector_status (diagnostic_msgs/DiagnosticStatus),
+# published by the inference thread [Hz]. Default 2.0.
+heartbeat_rate: 2.0

@@ -32,3 +32,12 @@ arrival_tolerance_s: 0.5
 request_memory_s: 5.0
 # Vehicle ids allowed to reserve (more can be registered at run time); others are rejected. Default [].
 known_vehicles: []
+
+# ---- node only (nodes/reservation_manager) -------------------------------------------------------
+# Map name given to minicity_common.map.load_map. Default minicity.
+map: minicity
+# Intersection of the map this manager serves. Default I0.
+intersection_id: I0
+# Rate of /intersection/signal_state (latched; display and the reservation side of the intersection
+# heartbeat) [Hz]. Default 2.0.
+signal_rate: 2.0

@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from intersection_manager.windows import PoseWindowBuffer
 
@@ -34,7 +33,6 @@ class OnlineDetectorParams:
     L: int = 20
     rate_hz: float = 2.0
     max_gap_s: float = 0.5
-    tick_rate_hz: float = 2.0
     stale_s: float = 1.0
     forget_s: float = 30.0
     clear_after_ticks: int = 4
@@ -47,18 +45,26 @@ class OnlineDetectorParams:
     standing_clear_ticks: int = 20
     intersection_id: str | None = "I0"
     map_name: str = "minicity"
+    bridge_gap_s: float = 1.0
+    future_tolerance_s: float = 0.5
+    max_age_s: float = 1.0
+    frame_id: str = "world"
+    quaternion_tolerance: float = 0.01
 
     def validate(self, source: str = "failure detector parameters") -> None:
         def bad(name, why):
             raise ValueError(f"{source}: {name}={getattr(self, name)!r} {why}")
-        for name in ("threshold", "rate_hz", "max_gap_s", "tick_rate_hz", "stale_s", "forget_s", "stopped_s",
-                     "stopped_travel_m"):
+        for name in ("threshold", "rate_hz", "max_gap_s", "stale_s", "forget_s", "stopped_s",
+                     "stopped_travel_m", "bridge_gap_s", "future_tolerance_s", "max_age_s", "quaternion_tolerance"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
                 bad(name, "must be a finite number")
-        for name in ("rate_hz", "max_gap_s", "tick_rate_hz", "stale_s", "forget_s"):
+        for name in ("rate_hz", "max_gap_s", "stale_s", "forget_s", "future_tolerance_s",
+                     "max_age_s", "quaternion_tolerance"):
             if getattr(self, name) <= 0:
                 bad(name, "must be > 0")
+        if self.bridge_gap_s < self.max_gap_s:
+            bad("bridge_gap_s", f"must be >= max_gap_s ({self.max_gap_s} s)")
         if not 0.0 <= self.threshold <= 1.0:
             bad("threshold", "must be a probability in [0, 1]")
         if self.forget_s < self.stale_s:
@@ -67,29 +73,12 @@ class OnlineDetectorParams:
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int) or val < lo:
                 bad(name, f"must be an integer >= {lo}")
-        for name in ("model", "map_name"):
+        for name in ("model", "map_name", "frame_id"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 bad(name, "must be a non-empty string")
         if self.intersection_id is not None and (not isinstance(self.intersection_id, str)
                                                  or not self.intersection_id):
             bad("intersection_id", "must be a map intersection id (or null for any intersection)")
-
-    @classmethod
-    def from_yaml(cls, path=DEFAULT_CONFIG, **overrides) -> "OnlineDetectorParams":
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"cannot read failure detector config {path}: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ValueError(f"failure detector config {path}: expected a mapping at the top level")
-        unknown = set(data) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"failure detector config {path}: unknown parameter(s) {sorted(unknown)}")
-        data.update({k: v for k, v in overrides.items() if v is not None})
-        params = cls(**data)
-        params.validate(f"failure detector config {path}")
-        return params
 
 
 @dataclass
@@ -135,7 +124,11 @@ class OnlineDetector:
         detector: anything with ``predict_proba([B, L, 3]) -> [B]`` (and optionally ``L``,
             ``rate_hz``, ``threshold``, ``name``), e.g. ``checkpoint.load_detector("lstm")``.
         L, rate_hz: window length and rate; default the detector's, and must match it.
-        max_gap_s: a longer step between raw poses resets that vehicle's buffer (s).
+        max_gap_s, bridge_gap_s: a step between raw poses longer than max_gap_s is a dropout; one up
+            to bridge_gap_s (default max_gap_s) is interpolated across, a longer one resets that
+            vehicle's buffer (s).
+        future_tolerance_s, max_age_s: with ``now`` given to :meth:`push`, a pose stamped more than
+            future_tolerance_s after now or max_age_s before it is dropped (counted per vehicle).
         threshold: Z_bar; default the detector's ``threshold`` (else 0.5).
         stale_s: no estimate for a vehicle silent this long (s); forget_s: forget it (s).
         city_map, intersection_id: for :meth:`warnings` (entrance zones; None = any intersection).
@@ -147,7 +140,8 @@ class OnlineDetector:
                  forget_s: float = 30.0, city_map=None, intersection_id: str | None = None,
                  clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
                  min_travel_m: float = 0.5, threat_distance_m: float = 3.0, standing_clear_ticks: int = 20,
-                 stopped_s: float = 2.0, stopped_travel_m: float = 0.1):
+                 stopped_s: float = 2.0, stopped_travel_m: float = 0.1, bridge_gap_s: float | None = None,
+                 future_tolerance_s: float = 0.5, max_age_s: float = 1.0):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -168,9 +162,11 @@ class OnlineDetector:
             absent_hold_ticks=int(absent_hold_ticks), intersection_id=intersection_id,
             hold_near_box_m=float(hold_near_box_m), min_travel_m=float(min_travel_m),
             threat_distance_m=float(threat_distance_m), standing_clear_ticks=int(standing_clear_ticks),
-            stopped_s=float(stopped_s), stopped_travel_m=float(stopped_travel_m))
+            stopped_s=float(stopped_s), stopped_travel_m=float(stopped_travel_m),
+            bridge_gap_s=float(max_gap_s if bridge_gap_s is None else bridge_gap_s),
+            future_tolerance_s=float(future_tolerance_s), max_age_s=float(max_age_s))
         self.params.validate()
-        PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s)  # checks early
+        self._new_buffer()  # checks early
         self.detector = detector
         self.L, self.rate_hz, self.max_gap_s = self.params.L, self.params.rate_hz, self.params.max_gap_s
         self.threshold = self.params.threshold
@@ -189,14 +185,36 @@ class OnlineDetector:
                    absent_hold_ticks=params.absent_hold_ticks, hold_near_box_m=params.hold_near_box_m,
                    min_travel_m=params.min_travel_m, threat_distance_m=params.threat_distance_m,
                    standing_clear_ticks=params.standing_clear_ticks, stopped_s=params.stopped_s,
-                   stopped_travel_m=params.stopped_travel_m)
+                   stopped_travel_m=params.stopped_travel_m, bridge_gap_s=params.bridge_gap_s,
+                   future_tolerance_s=params.future_tolerance_s, max_age_s=params.max_age_s)
 
     # ---- input -------------------------------------------------------------------------------
-    def push(self, vehicle_id: str, t, x, y, theta) -> bool:
-        """Add one raw pose of a vehicle; False if it was dropped (NaN, out of order, garbage)."""
+    def _new_buffer(self) -> PoseWindowBuffer:
+        return PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s, self.params.bridge_gap_s)
+
+    def track(self, vehicle_id: str) -> _Track:
+        """The vehicle's track (buffer, counters), created on first use."""
         track = self._tracks.get(vehicle_id)
         if track is None:
-            track = self._tracks[vehicle_id] = _Track(PoseWindowBuffer(self.L, self.rate_hz, self.max_gap_s))
+            track = self._tracks[vehicle_id] = _Track(self._new_buffer())
+        return track
+
+    def push(self, vehicle_id: str, t, x, y, theta, now: float | None = None) -> bool:
+        """Add one raw pose of a vehicle; False if it was dropped (NaN, out of order, garbage, and
+        with ``now`` (the clock, s): stamped beyond future_tolerance_s ahead of now or older than
+        max_age_s). Drops are counted in the vehicle's own buffer; other vehicles are untouched."""
+        track = self.track(vehicle_id)
+        if now is not None:
+            try:
+                age = float(now) - float(t)
+            except (TypeError, ValueError):
+                age = math.nan
+            if math.isfinite(age) and -age > self.params.future_tolerance_s:
+                track.buffer.dropped["future_stamp"] += 1
+                return False
+            if math.isfinite(age) and age > self.params.max_age_s:
+                track.buffer.dropped["too_old"] += 1
+                return False
         try:
             ok = track.buffer.push(t, x, y, theta)
         except (TypeError, ValueError):
@@ -360,8 +378,9 @@ class OnlineDetector:
         return self._tracks[vehicle_id].buffer
 
     def stats(self) -> dict:
-        """vehicle id -> {"dropped": {reason: n}, "gaps": resets, "n_samples": grid samples}."""
-        return {vid: {"dropped": dict(tr.buffer.dropped), "gaps": tr.buffer.gaps,
+        """vehicle id -> {"dropped": {reason: n}, "gaps": resets, "bridged": short dropouts bridged,
+        "n_samples": grid samples}."""
+        return {vid: {"dropped": dict(tr.buffer.dropped), "gaps": tr.buffer.gaps, "bridged": tr.buffer.bridged,
                       "n_samples": tr.buffer.n_samples} for vid, tr in self._tracks.items()}
 
     def dropped_total(self) -> Counter:

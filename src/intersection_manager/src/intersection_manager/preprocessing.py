@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from minicity_common.params import params_from_dict
+
 FEATURIZERS = ("sequence", "flat", "speed", "fft")
 ANCHORS = ("last", "first", "world", "lane")
 
@@ -198,8 +200,6 @@ class Preprocessor:
                 "anchor": self.anchor, "map_name": self.map_name, "mean": list(self.mean), "std": list(self.std)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Preprocessor":
-        unknown = set(d) - {"featurizer", "L", "rate_hz", "anchor", "map_name", "mean", "std"}
-        if unknown:
-            raise ValueError(f"preprocessing: unknown keys {sorted(unknown)}")
-        return cls(**d)
+    def from_dict(cls, d: dict, origin: str = "preprocessing") -> "Preprocessor":
+        """The inverse of :meth:`to_dict`; unknown keys are refused naming ``origin`` and the key."""
+        return params_from_dict(cls, d, origin)

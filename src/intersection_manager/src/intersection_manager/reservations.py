@@ -18,11 +18,10 @@ Times are seconds on one clock (ROS time), positions metres in the world frame.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "reservation_manager.yaml"
 
@@ -76,23 +75,6 @@ class ReservationParams:
                 isinstance(v, str) for v in self.known_vehicles):
             raise ValueError(f"{source}: known_vehicles must be a list of vehicle id strings, "
                              f"got {self.known_vehicles!r}")
-
-    @classmethod
-    def from_yaml(cls, path=DEFAULT_CONFIG, **overrides) -> "ReservationParams":
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"cannot read reservation config {path}: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ValueError(f"reservation config {path}: expected a mapping at the top level")
-        unknown = set(data) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"reservation config {path}: unknown parameter(s) {sorted(unknown)}")
-        data.update({k: v for k, v in overrides.items() if v is not None})
-        params = cls(**data)
-        params.validate(f"reservation config {path}")
-        return params
 
 
 @dataclass

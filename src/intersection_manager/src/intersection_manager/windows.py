@@ -113,21 +113,28 @@ class PoseWindowBuffer:
 
     Attributes:
         dropped: Counter of rejected raw poses by reason ("non_finite", "out_of_order", "duplicate").
-        gaps: number of resets caused by a step longer than ``max_gap_s``.
+        gaps: number of resets caused by a step longer than ``max_gap_s`` (or ``bridge_gap_s``).
+        bridged: number of short dropouts (a step longer than ``max_gap_s`` but at most
+            ``bridge_gap_s``) interpolated across instead of resetting the window.
         n_samples: number of grid samples produced so far (monotonic; compare to see new samples).
         last_sample_time: grid time (s) of the newest sample, or None.
     """
 
-    def __init__(self, L: int = 20, rate_hz: float = 2.0, max_gap_s: float = 0.5):
+    def __init__(self, L: int = 20, rate_hz: float = 2.0, max_gap_s: float = 0.5, bridge_gap_s: float | None = None):
         if int(L) != L or L < 1:
             raise ValueError(f"window length L must be a positive integer, got {L!r}")
         _check_params(rate_hz, max_gap_s)
+        bridge_gap_s = max_gap_s if bridge_gap_s is None else bridge_gap_s
+        if not (math.isfinite(bridge_gap_s) and bridge_gap_s >= max_gap_s):
+            raise ValueError(f"bridge_gap_s must be a number of seconds >= max_gap_s ({max_gap_s}), got {bridge_gap_s!r}")
         self.L = int(L)
         self.rate_hz = float(rate_hz)
         self.max_gap_s = float(max_gap_s)
+        self.bridge_gap_s = float(bridge_gap_s)
         self._ring = np.empty((self.L, 3))
         self.dropped: Counter = Counter()
         self.gaps = 0
+        self.bridged = 0
         self.n_samples = 0
         self.reset()
 
@@ -165,10 +172,12 @@ class PoseWindowBuffer:
             if t == t_prev:
                 self.dropped["duplicate"] += 1
                 return False
-            if t - t_prev > self.max_gap_s:
+            if t - t_prev > self.bridge_gap_s:
                 self.gaps += 1
                 self.reset()
                 prev = None
+            elif t - t_prev > self.max_gap_s:
+                self.bridged += 1    # a short dropout: interpolated across, the window stays
         rate = self.rate_hz
         if prev is None:
             self._next_k = _first_grid_index(t, rate)

@@ -59,3 +59,38 @@ def fail_fast(exc: Exception) -> None:
     """Log a startup error (bad map, profile, calibration, ...) clearly and exit non-zero."""
     rospy.logfatal(f"{rospy.get_name()}: {exc}")
     raise SystemExit(2)
+
+
+def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0) -> None:
+    """Exit loudly (non-zero) when the ROS master comes back as a new process: rospy never
+    re-registers its topics and services with a restarted master, so the node would run deaf and
+    mute. The node's private parameters are put back on the new master first, so roslaunch's
+    ``respawn`` brings the node back registered and configured. A master that is merely
+    unreachable (being restarted) is waited for."""
+    import os
+    import threading
+    import time
+
+    import rosgraph
+
+    name = rospy.get_name()
+    master = rosgraph.Master(name)
+    first_pid = master.getPid()
+
+    def watch():
+        while not rospy.is_shutdown():
+            time.sleep(period_s)
+            try:
+                pid = master.getPid()
+            except Exception:     # the master is down or restarting: keep serving, look again
+                continue
+            if pid != first_pid:
+                try:
+                    rospy.set_param("~", private_params_dict)
+                except Exception as exc:
+                    rospy.logerr(f"{name}: could not restore my parameters on the new master: {exc}")
+                rospy.logfatal(f"{name}: the ROS master restarted (pid {first_pid} -> {pid}); exiting so "
+                               "respawn brings this node back registered with it")
+                os._exit(3)
+
+    threading.Thread(target=watch, name="master-watch", daemon=True).start()

@@ -9,12 +9,14 @@ Composes the library objects the ROS nodes use, wired the way the nodes wire the
   ``nodes/autonomy`` does: ``step`` with the last plan -> reservation request -> ``on_reply``,
   ``to_release`` -> release, ``permission`` into the planner, ``safety_stop`` -> the mux's
   ``safety/stop`` request,
-* :class:`intersection_manager.online.OnlineDetector` fed every visible mocap pose, one batched
-  ``tick`` each time a new 2 Hz sample exists, ``warnings`` delivered to the clients
-  (``nodes/failure_detector``),
-* :class:`intersection_manager.reservations.ReservationManager`: requests, releases and, for each
-  estimate, ``flag_unsafe`` (hysteretic flag, approach from the flagged car's latest mocap
-  position) or ``clear_unsafe`` (``nodes/reservation_manager``).
+* the intersection computer's step, :class:`intersection_manager.intersection_step.IntersectionStep`,
+  the one the nodes call: every visible noisy mocap pose with its stamp (as a PoseStamped's fields)
+  and the sim clock's now -> validation and windows -> one batched tick each time a new 2 Hz
+  sample exists -> warnings delivered to the clients (``nodes/failure_detector``'s
+  :class:`~intersection_manager.intersection_step.DetectorStep`) -> for each estimate the flag or
+  clear of the reservation manager (``nodes/reservation_manager``'s
+  :class:`~intersection_manager.intersection_step.ReservationStep`, which also serves the
+  requests and releases).
 
 The in-process hops have no latency except one control period for the safety stop (the ROS
 autonomy node publishes the stop after planning; here it is applied at the next control tick).
@@ -38,6 +40,8 @@ import numpy as np
 import yaml
 
 from minicity_autonomy.package_paths import CONFIG_DIR as _AUTONOMY_CONFIG_DIR
+
+from intersection_manager.intersection_step import MocapPose
 
 AUTONOMY_CONFIG = _AUTONOMY_CONFIG_DIR / "autonomy.yaml"
 SAFETY_STOP_REASON = "safety/stop"   # the reason the command_mux node uses for the safety/stop topic
@@ -278,7 +282,9 @@ class BatchCity:
                  world_dt_s: float = 0.01, control_period_s: float = 0.05, intersection_id: str = "I0",
                  near_box_margin_m: float = 0.5, lane_observation: bool = True):
         from minicity_experiments.lane_observation import LaneObservationModel, LaneObservationParams
-        from intersection_manager.online import OnlineDetector, OnlineDetectorParams
+        from intersection_manager.intersection_step import (DetectorStep, IntersectionStep, ReservationStep,
+                                                            load_detector_params, load_reservation_params)
+        from intersection_manager.online import OnlineDetectorParams
         from intersection_manager.reservations import ReservationManager, ReservationParams
         from failure_injection.modes import is_unsafe
         from minicity_experiments.driver import FleetDriver
@@ -337,6 +343,7 @@ class BatchCity:
         # the intersection computer
         self.detector = None
         self.online = None
+        detector_step = None
         if detector is not None:
             from intersection_manager.checkpoint import load_detector
 
@@ -346,26 +353,28 @@ class BatchCity:
                 overrides = dict(detector_params or {})
                 if isinstance(detector, (str, Path)):
                     overrides.setdefault("model", str(detector))
-                dparams = OnlineDetectorParams.from_yaml(intersection_id=intersection_id,
-                                                         map_name=self.map.name, **overrides)
+                dparams = load_detector_params(**{"intersection_id": intersection_id, "map_name": self.map.name,
+                                                  **overrides})
             if isinstance(detector, (str, Path)):
                 detector = load_detector(str(detector), expected_L=dparams.L, expected_rate_hz=dparams.rate_hz)
             self.detector = detector
-            self.online = OnlineDetector.from_params(detector, dparams, self.map)
+            detector_step = DetectorStep.from_params(detector, dparams, self.names, self.map)
+            self.online = detector_step.online
         self.manager = None
         if self.reservations_enabled:
             if isinstance(reservation_params, ReservationParams):
                 rparams = reservation_params
             else:
-                rparams = ReservationParams.from_yaml(**dict(reservation_params or {}))
+                rparams = load_reservation_params(**dict(reservation_params or {}))
             rparams = replace(rparams, known_vehicles=sorted(set(rparams.known_vehicles) | set(self.names)))
             self.manager = ReservationManager(self.map, intersection_id, rparams, known_vehicles=self.names)
+        self.reservation_step = ReservationStep(self.manager) if self.manager is not None else None
+        self.intersection = IntersectionStep(detector_step, self.reservation_step, flags_to_reservations=self.warnings_enabled)
         cparams = client_params or load_client_params()
         self.clients = [IntersectionClient(cparams) for _ in range(n)]
         self.control_period_s = float(control_period_s)
         self.world.add_driver(self.fleet, self.control_period_s)
 
-        self._samples = {}
         self._next_signal_t = 0.0
         self._signal_period = 0.5    # s, the reservation node's 2 Hz signal timer (ticks the manager)
         self._approach_lanes = {a.lane_id for a in self.map.intersections[intersection_id].approaches}
@@ -389,18 +398,17 @@ class BatchCity:
         request = client.step(t, plan, driver.planner.params.desired_speed)
         name = self.names[i]
         if client.to_release is not None:
-            if self.manager is not None:
-                freed = self.manager.release(int(client.to_release))
+            if self.reservation_step is not None:
+                freed = self.reservation_step.release(int(client.to_release))
                 self.result.releases.append({"t": round(t, 3), "vehicle": name, "id": int(client.to_release),
                                              "freed": len(freed)})
             client.to_release = None
         if request is not None:
-            if self.manager is None:
+            if self.reservation_step is None:
                 client.on_unavailable()
             else:
-                self.manager.tick(t)
-                d = self.manager.request(name, request.entry_lane, request.turn, request.arrival_time,
-                                         request.speed, now=t)
+                d = self.reservation_step.request(name, request.entry_lane, request.turn, request.arrival_time,
+                                                  request.speed, t)
                 r = d.reservation
                 client.on_reply(request, d.granted, r.id if r is not None else 0,
                                 r.valid_until if r is not None else 0.0)
@@ -411,36 +419,36 @@ class BatchCity:
         return client.permission(t)
 
     # ---- the intersection computer (nodes/failure_detector + nodes/reservation_manager) --------
-    def _detector_tick(self, t):
-        online = self.online
-        estimates = online.tick(t)
-        warnings = online.warnings(estimates)
-        flagged = online.flagged
-        for e in estimates:
+    def _record_tick(self, t, out):
+        """Log one intersection tick and deliver its warnings to the clients."""
+        for e in out.estimates:
+            flagged = e.vehicle_id in out.flagged
             self.result.estimates.append({"t": round(t, 3), "vehicle": e.vehicle_id,
-                                          "probability": round(e.probability, 5),
-                                          "flagged": e.vehicle_id in flagged})
-            if e.vehicle_id in flagged:
+                                          "probability": round(e.probability, 5), "flagged": flagged})
+            if flagged:
                 self.result.first_flag_t.setdefault(e.vehicle_id, round(t, 3))
         if not self.warnings_enabled:
             return
-        for recipient, w in warnings.items():
+        for recipient, w in out.warnings.items():
             if recipient in self.names:
                 self.clients[self.names.index(recipient)].on_warning(t, w.active)
             self.result.warnings.append({"t": round(t, 3), "recipient": recipient, "active": bool(w.active),
                                          "flagged": list(w.flagged)})
-        if self.manager is not None:
-            poses = online.latest_poses()
-            for e in estimates:
-                vid = e.vehicle_id
-                if vid in flagged:
-                    xy = poses.get(vid)
-                    approach = self.manager.closest_approach(xy[0], xy[1]) if xy is not None else None
-                    for r in self.manager.flag_unsafe(vid, approach, t):
-                        self.result.revoked.append({"t": round(t, 3), "vehicle": r.vehicle_id, "id": r.id,
-                                                    "because": vid})
-                else:
-                    self.manager.clear_unsafe(vid)
+        for r, because in out.revoked:
+            self.result.revoked.append({"t": round(t, 3), "vehicle": r.vehicle_id, "id": r.id, "because": because})
+
+    def _heartbeat(self, t):
+        """The reservation node's 2 Hz signal timer (ticks the manager) and both nodes' heartbeats,
+        heard by every client as the autonomy node hears /intersection/signal_state and
+        /intersection/detector_status."""
+        if self.reservation_step is not None:
+            self.reservation_step.tick(t)
+        ready = self.intersection.detector.status(t).ready if self.intersection.detector is not None else None
+        for client in self.clients:
+            if self.reservation_step is not None:
+                client.on_heartbeat(t, "reservations")
+            if ready is not None:
+                client.on_heartbeat(t, "detector", ready)
 
     # ---- stepping -----------------------------------------------------------------------------
     def _in_box(self, corners) -> np.ndarray:
@@ -496,18 +504,12 @@ class BatchCity:
         sample = self.mocap.poll(t, w.poses)
         if sample is not None and self.online is not None:
             stamp, visible, noisy = sample
-            new = False
-            for j in np.flatnonzero(visible):
-                name = self.names[j]
-                if self.online.push(name, stamp, *noisy[j]):
-                    n_s = self.online.buffer(name).n_samples
-                    if n_s != self._samples.get(name):
-                        self._samples[name] = n_s
-                        new = True
-            if new:
-                self._detector_tick(stamp)
-        if self.manager is not None and t + 1e-9 >= self._next_signal_t:
-            self.manager.tick(t)
+            poses = [MocapPose.from_yaw(self.names[j], stamp, *noisy[j]) for j in np.flatnonzero(visible)]
+            out = self.intersection.step(t, poses)
+            if out is not None:
+                self._record_tick(t, out)
+        if t + 1e-9 >= self._next_signal_t:
+            self._heartbeat(t)
             self._next_signal_t += self._signal_period
         corners = w.footprints()
         inside = self._in_box(corners)

@@ -127,9 +127,9 @@ def _detector(spec):
     key = str(spec)
     if key not in _DETECTORS:
         from intersection_manager.checkpoint import load_detector
-        from intersection_manager.online import OnlineDetectorParams
+        from intersection_manager.intersection_step import load_detector_params
 
-        p = OnlineDetectorParams.from_yaml()
+        p = load_detector_params()
         _DETECTORS[key] = load_detector(key, expected_L=p.L, expected_rate_hz=p.rate_hz)
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(1)   # one core per worker; tiny batches anyway

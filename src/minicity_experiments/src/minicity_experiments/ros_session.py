@@ -222,6 +222,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
         for label, model in extra_detectors:
             session.rosrun("intersection_manager", "failure_detector", f"__name:=failure_detector_{label}",
                            f"_model:={model}", f"_map_name:={map_name}", "_send_warnings:=false",
+                           "_vehicles:=[" + ",".join(n for n, _ in cars) + "]",
                            f"_estimates_topic:=/intersection/{label}/failure_estimates")
         for name, _ in cars:
             session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
