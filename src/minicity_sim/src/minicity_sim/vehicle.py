@@ -71,10 +71,6 @@ class VehicleParams:
         return load_params_yaml(cls, path if path is not None else CONFIG_DIR / "vehicle.yaml", "vehicle params")
 
 
-def load_vehicle_params(path=None) -> VehicleParams:
-    return VehicleParams.from_yaml(path)
-
-
 class Fleet:
     """N cars stepped together. All state lives in numpy arrays of length N.
 
