@@ -1,0 +1,10 @@
+# VESC motor controller driver (minicity_hardware.vesc.VescParams). The car's calibration
+# (config/cars/<car>/vesc.yaml) is loaded over this file by car.launch.
+port: /dev/vesc              # serial device; udev rule in README gives the VESC this stable name (default /dev/vesc)
+baud: 115200                 # bit/s (default 115200; USB VESCs ignore it)
+brake_current: 20.0          # A, brake current on timeout and shutdown (default 20.0)
+command_timeout: 0.2         # s, no command for this long -> brake + centred servo; at most 0.25 (default 0.2)
+rate: 50.0                   # Hz, command and telemetry period (default 50; >= 2/command_timeout)
+reconnect_interval: 0.5      # s, between re-open attempts after a serial error (default 0.5)
+odom_frame: odom             # frame of the wheel odometry (default odom)
+base_frame: base_link        # child frame of the wheel odometry (default base_link)

@@ -1,0 +1,1 @@
+"""Drivers of a real MiniCity car: camera, VESC motor controller, OptiTrack NatNet client, calibration."""

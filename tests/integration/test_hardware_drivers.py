@@ -1,0 +1,206 @@
+"""The real car's drivers through their real nodes on a real master, against devices that speak the real
+protocols: a pseudo-terminal VESC, a video file as the camera (feeding the lane detector), Motive's
+NatNet stream over UDP on 127.0.0.1."""
+import math
+import time
+from pathlib import Path
+
+import pytest
+import rospy
+from ackermann_msgs.msg import AckermannDriveStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import CameraInfo, Image
+
+from minicity_common.params import load_params_yaml
+from minicity_common.rosutil import ackermann, yaw_from_quaternion
+from minicity_experiments.ros_session import TopicProbe, free_port
+from minicity_hardware import vesc
+from minicity_hardware.cars import CONFIG_DIR
+from minicity_hardware.emulators import NatNetSender, VescEmulator
+from minicity_hardware.msg import VescStateStamped
+from minicity_hardware.natnet import RigidBody
+from minicity_msgs.msg import LaneLines
+
+pytestmark = pytest.mark.ros
+TEST_DATA = Path(__file__).resolve().parents[1] / "data"
+CAR1 = load_params_yaml(vesc.VescParams, CONFIG_DIR / "cars" / "car1" / "vesc.yaml")
+
+
+def diagnostics_of(probe, name_part):
+    """The newest DiagnosticStatus whose name contains ``name_part``."""
+    for msg in reversed(probe.msgs):
+        for status in msg.status:
+            if name_part in status.name:
+                return status
+    return None
+
+
+def wait_until(predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def test_vesc_driver_commands_brakes_and_recovers(ros, rospy_node, ros_procs, tmp_path):
+    emu = VescEmulator(tmp_path / "vesc")
+    emu.connect()
+    proc = ros_procs.launch("tests/launch/hardware_io.launch", ns="vesctest", vesc_port=str(emu.link))
+    ros.wait_for_topic("/vesctest/odom", timeout=60)
+    cmd = rospy.Publisher("/vesctest/ackermann_cmd", AckermannDriveStamped, queue_size=1)
+    state = TopicProbe("/vesctest/vesc/sensors/core", VescStateStamped)
+    odom = TopicProbe("/vesctest/odom", Odometry)
+    diags = TopicProbe("/diagnostics", DiagnosticArray)
+    wait_until(lambda: cmd.get_num_connections() > 0, 10, "the driver to subscribe")
+
+    def drive(speed, steer, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            cmd.publish(ackermann(rospy.Time.now(), steer, speed))
+            time.sleep(0.02)
+        return time.monotonic()
+
+    # known commands -> ERPM = gain * v + offset, servo = gain * angle + offset (car1's calibration)
+    t0 = time.monotonic()
+    drive(1.0, 0.2, 1.0)
+    rpm = emu.commands(t0 + 0.5, vesc.COMM_SET_RPM)
+    servo = emu.commands(t0 + 0.5, vesc.COMM_SET_SERVO_POS)
+    assert rpm and {v for _, _, v in rpm} == {round(CAR1.speed_to_erpm_gain * 1.0 + CAR1.speed_to_erpm_offset)}
+    expected_servo = CAR1.steering_angle_to_servo_gain * 0.2 + CAR1.steering_angle_to_servo_offset
+    assert {round(v, 3) for _, _, v in servo} == {round(expected_servo, 3)}
+    # the emulator's telemetry echoes the ERPM: VESC state and wheel odometry speed follow it
+    assert state.msgs[-1].speed == pytest.approx(CAR1.speed_to_erpm_gain) and state.msgs[-1].voltage_input == 12.3
+    assert odom.msgs[-1].twist.twist.linear.x == pytest.approx(1.0, rel=1e-3)
+    assert odom.msgs[-1].header.frame_id == "odom" and odom.msgs[-1].child_frame_id == "base_link"
+    # beyond the car's limits -> clamped
+    t1 = time.monotonic()
+    drive(9.0, -1.0, 0.6)
+    assert {v for _, _, v in emu.commands(t1 + 0.3, vesc.COMM_SET_RPM)} == {CAR1.erpm_max}
+    assert {v for _, _, v in emu.commands(t1 + 0.3, vesc.COMM_SET_SERVO_POS)} <= {CAR1.servo_min, CAR1.servo_max}
+    # command timeout: brake with a centred servo within 0.25 s of the last command
+    t_last = drive(1.0, 0.2, 0.5)
+    wait_until(lambda: emu.commands(t_last, vesc.COMM_SET_CURRENT_BRAKE), 2.0, "the timeout brake")
+    t_brake, _, amps = emu.commands(t_last, vesc.COMM_SET_CURRENT_BRAKE)[0]
+    print(f"timeout brake {t_brake - t_last:.3f} s after the last command")
+    assert t_brake - t_last <= 0.25, f"brake {t_brake - t_last:.3f} s after the last command"
+    assert amps == pytest.approx(20.0)
+    centre = [v for t, _, v in emu.commands(t_brake, vesc.COMM_SET_SERVO_POS)]
+    assert centre and centre[0] == pytest.approx(round(CAR1.steering_angle_to_servo_offset, 3))
+    assert not emu.commands(t_brake, vesc.COMM_SET_RPM)       # it keeps braking, it does not drive on
+    # the cable is pulled: the driver reports it and survives; the VESC comes back: driving resumes
+    emu.disconnect()
+    drive(1.0, 0.0, 1.5)
+    wait_until(lambda: (diagnostics_of(diags, "vesc") or DiagnosticStatus()).level == DiagnosticStatus.ERROR,
+               5.0, "the VESC diagnostics to report the lost port")
+    status = diagnostics_of(diags, "vesc")
+    values = {kv.key: kv.value for kv in status.values}
+    assert values["device"] == str(emu.link) and values["open"] == "False" and str(emu.link) in values["last error"]
+    assert proc.poll() is None
+    emu.connect()
+    t2 = time.monotonic()
+    wait_until(lambda: (drive(1.0, 0.0, 0.1) and emu.commands(t2, vesc.COMM_SET_RPM)), 5.0, "driving to resume")
+    wait_until(lambda: {kv.key: kv.value for kv in (diagnostics_of(diags, "vesc") or DiagnosticStatus()).values}
+               .get("reconnects") == "1", 5.0, "one reconnect in the diagnostics")
+    # shutdown while commands still arrive: the last packets brake with the servo centred
+    drive(1.0, 0.3, 0.5)
+    t_stop = time.monotonic()
+    ros.stop(proc)
+    after = emu.commands(t_stop)
+    brakes = [t for t, c, _ in after if c == vesc.COMM_SET_CURRENT_BRAKE]
+    assert brakes, "no brake on shutdown"
+    assert not [t for t, c, _ in after if c == vesc.COMM_SET_RPM and t > brakes[-1]]
+    servo_after = [v for t, c, v in after if c == vesc.COMM_SET_SERVO_POS and t >= brakes[-1]]
+    assert servo_after and servo_after[-1] == pytest.approx(round(CAR1.steering_angle_to_servo_offset, 3))
+    emu.disconnect()
+    for p in (cmd, state.sub, odom.sub, diags.sub):
+        p.unregister()
+
+
+def test_camera_driver_replays_the_deeppicar_drive_into_the_lane_detector(ros, rospy_node, ros_procs, shared_dir):
+    video = shared_dir / "external" / "lane_images" / "deeppicar" / "video01.avi"
+    assert video.is_file(), f"{video} missing"
+    images = TopicProbe("/camtest/camera/image_raw", Image, keep=50)
+    infos = TopicProbe("/camtest/camera/camera_info", CameraInfo, keep=50)
+    lines = TopicProbe("/camtest/lane_lines", LaneLines, keep=1000)
+    diags = TopicProbe("/diagnostics", DiagnosticArray)
+    ros_procs.launch("tests/launch/hardware_io.launch", ns="camtest", camera_device=str(video), width=320,
+                     height=240, fps=20, camera_dir=str(TEST_DATA / "deeppicar_camera"), lane_profile="deeppicar")
+    lines.wait(1, timeout=60)
+    rate = images.rate(4.0)
+    assert 14.0 < rate < 23.0, f"replayed at {rate:.1f} Hz, expected about 20"
+    n0 = lines.total
+    time.sleep(4.0)
+    got = lines.msgs[-(lines.total - n0):]
+    assert len(got) > 40
+    with_line = sum(1 for m in got if m.lines) / len(got)
+    with_two = sum(1 for m in got if len(m.lines) >= 2) / len(got)
+    mean_conf = sum(m.confidence for m in got) / len(got)
+    assert with_line > 0.9 and with_two > 0.6 and mean_conf > 0.4, (with_line, with_two, mean_conf)
+    img, info = images.msgs[-1], infos.msgs[-1]
+    assert (img.width, img.height, img.encoding, img.header.frame_id) == (320, 240, "bgr8", "camtest/camera_optical")
+    assert (info.width, info.height, info.K[0]) == (320, 240, 265.0)
+    assert abs(img.header.stamp.to_sec() - time.time()) < 5.0          # stamped at capture, wall clock
+    stamps = {m.header.stamp for m in images.msgs}
+    assert {m.header.stamp for m in got[-20:]} <= stamps | {m.header.stamp for m in got}   # lines keep the image stamp
+    wait_until(lambda: diagnostics_of(diags, "camera") is not None, 5.0, "camera diagnostics")
+    values = {kv.key: kv.value for kv in diagnostics_of(diags, "camera").values}
+    assert values["device"] == str(video) and int(values["published"]) > 100 and "late frames dropped" in values
+    for p in (images, infos, lines, diags):
+        p.close()
+
+
+def test_natnet_client_publishes_poses_and_reports_a_stopped_body(ros, rospy_node, ros_procs):
+    port = free_port()
+    poses = {name: TopicProbe(f"/vrpn_client_node/{name}/pose", PoseStamped) for name in ("car1", "car2")}
+    diags = TopicProbe("/diagnostics", DiagnosticArray)
+    ros_procs.launch("tests/launch/hardware_io.launch", natnet_port=port)
+    ros.wait_for_topic("/vrpn_client_node/car1/pose", timeout=60)
+    sender = NatNetSender("127.0.0.1", port, version=(3, 1))
+    # recorded Motive frames (y-up): car1 at x=1.5, z=-0.8 on the floor (y=0.05), yawed +0.6 rad about up;
+    # car2 drives along Motive's x
+    half = 0.3
+    q_car1 = (0.0, math.sin(half), 0.0, math.cos(half))          # rotation about Motive's y (up)
+    k = 0
+
+    def send_both(seconds):
+        nonlocal k
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            sender.send([RigidBody(1, (1.5, 0.05, -0.8), q_car1, 0.0004, True),
+                         RigidBody(2, (0.01 * k, 0.05, 0.4), (0.0, 0.0, 0.0, 1.0), 0.0004, True),
+                         RigidBody(9, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)])   # no car: ignored
+            k += 1
+            time.sleep(1.0 / 120)
+
+    wait_until(lambda: send_both(0.1) or (poses["car1"].total and poses["car2"].total), 20.0, "the first poses")
+    n0, k0 = poses["car2"].total, k
+    send_both(1.0)
+    assert poses["car2"].total - n0 >= 0.9 * (k - k0)                 # every frame becomes a pose
+    msg = poses["car1"].wait(1, timeout=5)
+    assert msg.header.frame_id == "world"
+    p = msg.pose.position
+    assert (p.x, p.y, p.z) == pytest.approx((1.5, 0.8, 0.05), abs=1e-6)     # z-up world: y = -z_motive
+    assert yaw_from_quaternion(msg.pose.orientation) == pytest.approx(0.6, abs=1e-5)
+    assert poses["car2"].msgs[-1].pose.position.y == pytest.approx(-0.4, abs=1e-6)
+    # car2 stops streaming (e.g. its markers are covered); car1 goes on
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        sender.send([RigidBody(1, (1.5, 0.05, -0.8), q_car1, 0.0004, True)])
+        time.sleep(1.0 / 120)
+    wait_until(lambda: (diagnostics_of(diags, "natnet car2") or DiagnosticStatus()).level == DiagnosticStatus.ERROR
+               and diagnostics_of(diags, "natnet car1").level == DiagnosticStatus.OK, 3.0,
+               "the watchdog to flag car2 and keep car1 OK")
+    assert "stale" in diagnostics_of(diags, "natnet car2").message
+    n_car2 = poses["car2"].total
+    # a lost (untracked) body is reported and not published
+    for _ in range(60):
+        sender.send([RigidBody(1, (1.5, 0.05, -0.8), q_car1, 0.0, True), RigidBody(2, (0, 0, 0), (0, 0, 0, 1), 0, False)])
+        time.sleep(1.0 / 120)
+    assert poses["car2"].total == n_car2
+    sender.close()
+    for probe in list(poses.values()) + [diags]:
+        probe.close()
