@@ -14,15 +14,7 @@ from minicity_learning.bagio import (
 from minicity_experiments.ros_session import ROOT
 
 BAGS = ROOT.parent / "shared" / "external" / "bags"   # the shared data beside the checkout
-needs_bags = pytest.mark.usefixtures("third_party_bags")
-
-
-@pytest.fixture
-def third_party_bags(shared_dir):
-    """The real third-party bags; a missing directory fails the test (never skips it)."""
-    if not BAGS.is_dir():
-        pytest.fail(f"{BAGS} is missing: these tests read the real third-party bags in ../shared/external/bags")
-    return BAGS
+needs_bags = pytest.mark.usefixtures("shared_dir")    # a missing ../shared fails, never skips
 
 
 def index_counts(path):

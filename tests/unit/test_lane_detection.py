@@ -9,21 +9,12 @@ import yaml
 
 from minicity_autonomy.lane_detection import (LaneDetector, lane_center_from_detection, lane_center_polyline,
                                               load_profile)
-from minicity_sim.camera import CameraModel, CameraRenderer
-
 from minicity_experiments.ros_session import ROOT
+from minicity_sim.camera import CameraModel, CameraRenderer
 
 LANE_WIDTH = 0.37
 REAL = ROOT.parent / "shared" / "external" / "lane_images"   # the shared data beside the checkout
-needs_real_images = pytest.mark.usefixtures("real_lane_images")
-
-
-@pytest.fixture
-def real_lane_images(shared_dir):
-    """The real lane images; a missing directory fails the test (never skips it)."""
-    if not REAL.is_dir():
-        pytest.fail(f"{REAL} is missing: these tests read the real lane images in ../shared/external/lane_images")
-    return REAL
+needs_real_images = pytest.mark.usefixtures("shared_dir")    # a missing ../shared fails, never skips
 ANNOTATIONS = Path(__file__).resolve().parents[1] / "data" / "lane_annotations.yaml"
 
 

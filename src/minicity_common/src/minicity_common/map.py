@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.spatial import cKDTree
+
 from minicity_common.geometry import wrap_angle
+from minicity_common.params import read_yaml_mapping
 
 MAPS_DIR = Path(__file__).resolve().parents[2] / "config" / "maps"
 TURNS = ("left", "straight", "right")
@@ -480,15 +481,7 @@ def _resolve(path_or_name) -> Path:
 def load_map(path_or_name: str = "minicity") -> CityMap:
     """Load a map yaml; a bare name such as "minicity" means config/maps/<name>.yaml."""
     path = _resolve(path_or_name)
-    spec = _Spec(path)
-    try:
-        with open(path) as f:
-            doc = yaml.safe_load(f)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid yaml: {exc}") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"{path}: expected a mapping at the top level")
-    return _build(doc, spec)
+    return _build(read_yaml_mapping(path, "map"), _Spec(path))
 
 
 TOP_KEYS = ("name", "lane_width", "sample_step", "speed_limit", "connect_tolerance", "line_width",
