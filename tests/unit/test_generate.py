@@ -44,6 +44,28 @@ def test_params_errors(tmp_path):
     bad.write_text("run_minute: 3\n")
     with pytest.raises(ValueError, match="unknown key"):
         gen.GenerateParams.from_yaml(bad)
+    with pytest.raises(ValueError, match=r"g\.yaml: unknown key.*run_minute"):
+        gen.GenerateParams.from_yaml(bad)
+
+
+def test_generate_yaml_documents_every_parameter_with_its_default():
+    import dataclasses
+    import yaml
+
+    doc = yaml.safe_load(gen.DEFAULT_CONFIG.read_text())
+    assert set(doc) == {f.name for f in dataclasses.fields(gen.GenerateParams)}
+    assert gen.GenerateParams.from_yaml() == gen.GenerateParams()
+
+
+def test_bad_seed_workers_and_out_are_refused_before_any_run(tmp_path, monkeypatch):
+    monkeypatch.setattr(gen, "simulate_run", lambda *a: pytest.fail("simulated despite a bad argument"))
+    for kwargs, message in (({"seed": -1}, "--seed"), ({"workers": 0}, "--workers"), ({"workers": -2}, "--workers")):
+        with pytest.raises(ValueError, match=message):
+            gen.generate(tmp_path / "out", hours=0.01, modes=["nominal"], progress=False, **kwargs)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="exists and is not a directory"):
+        gen.generate(tmp_path / "file", hours=0.01, modes=["nominal"], progress=False)
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.fixture(scope="module")

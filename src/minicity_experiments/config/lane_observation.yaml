@@ -2,7 +2,7 @@
 # (minicity generate) perturbs the HD-map lane lines the camera would see with these errors
 # instead of rendering and detecting every frame.
 # MEASURED, not hand-set. Regenerate with (repo root, after `source env.sh`; about a minute):
-#   python -m minicity_experiments.lane_observation --measure --sequences 200 --frames 30 --seed 0 --out src/intersection_manager/config/lane_observation.yaml
+#   python -m minicity_experiments.lane_observation --measure --sequences 200 --frames 30 --seed 0 --out src/minicity_experiments/config/lane_observation.yaml
 # on rendered frames (minicity_sim.camera.CameraRenderer of the map markings, config/camera/render.yaml)
 # through minicity_autonomy.lane_detection.LaneDetector (profile minicity).
 # Per line role (center = yellow centre line, right = outer white line), each frame:

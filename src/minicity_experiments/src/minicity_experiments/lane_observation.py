@@ -16,7 +16,7 @@ map's markings + :class:`minicity_autonomy.lane_detection.LaneDetector`, ``minic
 the lanes with random lateral offsets and yaws, and written to ``config/lane_observation.yaml``::
 
     python -m minicity_experiments.lane_observation --measure --out \
-        src/intersection_manager/config/lane_observation.yaml
+        src/minicity_experiments/config/lane_observation.yaml
 
 :class:`CameraInTheLoop` keeps the real path available (render + detect per car per frame).
 Both are ``detections(world, i)`` callables for :class:`minicity_experiments.driver.FleetDriver` that
