@@ -2,7 +2,8 @@
 <!-- One MiniCity car's onboard stack in its namespace:
      camera -> lane_detector -> autonomy (planner + controller) -> noisy_driver -> command_mux -> motor driver,
      with failure_manager publishing the ground-truth failure status every part reads.
-     sim:=true talks to the SIL (sil.launch); sim:=false to the real camera and motor driver topics. -->
+     sim:=true talks to the SIL (sil.launch); sim:=false starts the car's drivers (car_hardware.launch: camera,
+     VESC, optionally mocap) with the calibration in minicity_hardware/config/cars/<car>/. -->
 <launch>
   <arg name="car" default="car1" doc="car name = namespace = mocap rigid body name"/>
   <arg name="sim" default="true" doc="true: SIL topics; false: the car's real camera and motor driver"/>
@@ -11,10 +12,13 @@
   <arg name="seed" default="0" doc="seed of the run's drawn parameters, routes and noise"/>
   <arg name="map" default="minicity"/>
   <arg name="joystick" default="false" doc="start joy_teleop (a person drives through the mux's teleop input)"/>
-  <arg name="joy_device" default="" doc="Linux input device for joy_reader (e.g. /dev/input/event3); empty: use an external joy node"/>
+  <arg name="joy_device" default="" doc="joystick for joy_reader: a path (/dev/input/js0, /dev/input/by-id/...-joystick or ...-event-joystick) or its name (e.g. 'Logitech Gamepad F710'); empty: use an external joy node"/>
   <arg name="mocap_topic" default="/vrpn_client_node/$(arg car)/pose"/>
   <arg name="hw_camera_topic" default="camera/image_raw" doc="real camera driver topic (sim:=false)"/>
   <arg name="hw_motor_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0" doc="real motor driver input (sim:=false)"/>
+  <arg name="camera_device" default="/dev/camera" doc="sim:=false: camera (udev name, index, GStreamer pipeline or video file)"/>
+  <arg name="vesc_port" default="/dev/vesc" doc="sim:=false: VESC serial device (udev name)"/>
+  <arg name="mocap" default="none" doc="sim:=false: none (mocap.launch runs once for the city) | natnet | vrpn with this car"/>
   <arg name="perception_timeout" default="0.5" doc="s; the car stops when its perceived_cars (obstacle sensor) report is older; 0 = a car without an obstacle sensor (no check, no collision avoidance)"/>
 
   <group ns="$(arg car)">
@@ -28,6 +32,8 @@
     <node pkg="minicity_autonomy" type="lane_detector" name="lane_detector" output="screen">
       <rosparam command="load" file="$(find minicity_autonomy)/config/lane_detector.yaml"/>
       <remap unless="$(arg sim)" from="camera/image_raw" to="$(arg hw_camera_topic)"/>
+      <param unless="$(arg sim)" name="camera_intrinsics" value="$(find minicity_hardware)/config/cars/$(arg car)/camera_intrinsics.yaml"/>
+      <param unless="$(arg sim)" name="camera_extrinsics" value="$(find minicity_hardware)/config/cars/$(arg car)/camera_mount.yaml"/>
     </node>
 
     <node pkg="minicity_autonomy" type="autonomy" name="autonomy" output="screen">
@@ -61,4 +67,13 @@
       </node>
     </group>
   </group>
+
+  <include unless="$(arg sim)" file="$(dirname)/car_hardware.launch">
+    <arg name="car" value="$(arg car)"/>
+    <arg name="camera_device" value="$(arg camera_device)"/>
+    <arg name="vesc_port" value="$(arg vesc_port)"/>
+    <arg name="hw_camera_topic" value="$(arg hw_camera_topic)"/>
+    <arg name="hw_motor_topic" value="$(arg hw_motor_topic)"/>
+    <arg name="mocap" value="$(arg mocap)"/>
+  </include>
 </launch>

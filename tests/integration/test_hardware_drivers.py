@@ -204,3 +204,60 @@ def test_natnet_client_publishes_poses_and_reports_a_stopped_body(ros, rospy_nod
     sender.close()
     for probe in list(poses.values()) + [diags]:
         probe.close()
+
+
+def test_joy_reader_finds_the_joystick_by_name(ros, rospy_node, ros_procs, tmp_path):
+    import os
+    import threading
+    from sensor_msgs.msg import Joy
+    from failure_injection.joystick import JS_EVENT_AXIS, JS_EVENT_BUTTON, encode_event
+    # a sysfs tree as the kernel shows a pad (js0 + event3 of one input device); js0 is a FIFO of js_events
+    sys_dir, dev_dir, dev = tmp_path / "sys", tmp_path / "dev", tmp_path / "devices" / "input5"
+    for d in (sys_dir / "js0", sys_dir / "event3", dev_dir, dev):
+        d.mkdir(parents=True)
+    (dev / "name").write_text("Logitech Gamepad F710\n")
+    for entry in ("js0", "event3"):
+        (sys_dir / entry / "device").symlink_to(dev)
+    os.mkfifo(dev_dir / "js0")
+    stop = threading.Event()
+
+    def pad():
+        with open(dev_dir / "js0", "wb", buffering=0) as fifo:
+            while not stop.is_set():
+                fifo.write(encode_event(JS_EVENT_AXIS, 1, -32767) + encode_event(JS_EVENT_BUTTON, 4, 1))
+                time.sleep(0.05)
+    writer = threading.Thread(target=pad, daemon=True)
+    writer.start()
+    joy = TopicProbe("/joytest/joy", Joy)
+    ros_procs.rosrun("failure_injection", "joy_reader", "__ns:=/joytest", "_device:=Logitech Gamepad F710",
+                     f"_sysfs_dir:={sys_dir}", f"_input_dir:={dev_dir}")
+    wait_until(lambda: joy.total and joy.msgs[-1].buttons[4] == 1, 30.0, "Joy from the pad found by name")
+    assert joy.msgs[-1].axes[1] == 1.0
+    stop.set()
+    joy.close()
+
+
+def test_car_launch_on_the_real_car_starts_the_drivers_with_the_cars_calibration():
+    import subprocess
+    import yaml
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(["roslaunch", "--nodes", str(root / "launch" / "car.launch"), "car:=car1", "sim:=false"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    nodes = set(out.stdout.split())
+    assert {"/car1/camera_driver", "/car1/vesc_driver", "/car1/lane_detector", "/car1/autonomy",
+            "/car1/command_mux"} <= nodes and "/natnet_client" not in nodes
+    out = subprocess.run(["roslaunch", "--dump-params", str(root / "launch" / "car.launch"), "car:=car1", "sim:=false"],
+                         capture_output=True, text=True)
+    params = yaml.safe_load(out.stdout)
+    car_dir = CONFIG_DIR / "cars" / "car1"
+    assert params["/car1/vesc_driver/speed_to_erpm_gain"] == CAR1.speed_to_erpm_gain
+    assert params["/car1/vesc_driver/port"] == "/dev/vesc" and params["/car1/camera_driver/device"] == "/dev/camera"
+    same = lambda a, b: Path(a).resolve() == Path(b).resolve()        # catkin_ws/src links to src/
+    assert same(params["/car1/camera_driver/intrinsics"], car_dir / "camera_intrinsics.yaml")
+    assert same(params["/car1/lane_detector/camera_extrinsics"], car_dir / "camera_mount.yaml")
+    out = subprocess.run(["roslaunch", "--nodes", str(root / "launch" / "car.launch"), "sim:=false", "mocap:=natnet"],
+                         capture_output=True, text=True)
+    assert "/natnet_client" in out.stdout.split()
+    out = subprocess.run(["roslaunch", "--nodes", str(root / "launch" / "car.launch")], capture_output=True, text=True)
+    assert "/car1/vesc_driver" not in out.stdout.split()                    # sim:=true: no drivers

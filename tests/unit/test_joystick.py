@@ -23,3 +23,46 @@ def test_unknown_indices_grow_the_state():
     js.feed(encode_event(JS_EVENT_BUTTON, 9, 1) + encode_event(JS_EVENT_AXIS, 5, 32767))
     assert len(js.buttons) == 10 and js.buttons[9] == 1
     assert len(js.axes) == 6 and abs(js.axes[5] + 1.0) < 1e-4
+
+
+def fake_sysfs(root, devices):
+    """A /sys/class/input-like tree: {input device: (name, [entries])}, entries jsN/eventN -> device."""
+    sys_dir, dev_dir = root / "sys", root / "dev"
+    sys_dir.mkdir()
+    dev_dir.mkdir()
+    for k, (name, entries) in enumerate(devices):
+        dev = root / "devices" / f"input{k}"
+        dev.mkdir(parents=True)
+        (dev / "name").write_text(name + "\n")
+        for entry in entries:
+            (sys_dir / entry).mkdir()
+            (sys_dir / entry / "device").symlink_to(dev)
+            (dev_dir / entry).write_bytes(b"")
+    return str(sys_dir), str(dev_dir)
+
+
+def test_device_by_name_path_and_evdev_twin(tmp_path):
+    from failure_injection.joystick import list_joysticks, resolve_device
+    sys_dir, dev_dir = fake_sysfs(tmp_path, [("Logitech Gamepad F710", ["js0", "event3"]),
+                                             ("AT Translated Set 2 keyboard", ["event0"]),
+                                             ("Sony Interactive Entertainment Wireless Controller", ["js1", "event7"])])
+    assert [n for n, _, _ in list_joysticks(sys_dir, dev_dir)] == ["Logitech Gamepad F710",
+                                                                   "Sony Interactive Entertainment Wireless Controller"]
+    assert resolve_device("Logitech Gamepad F710", sys_dir, dev_dir) == f"{dev_dir}/js0"
+    assert resolve_device("wireless controller", sys_dir, dev_dir) == f"{dev_dir}/js1"     # unique substring
+    assert resolve_device(f"{dev_dir}/event3", sys_dir, dev_dir) == f"{dev_dir}/js0"       # car.launch's old example
+    assert resolve_device(f"{dev_dir}/js1", sys_dir, dev_dir) == f"{dev_dir}/js1"
+
+
+def test_unknown_joystick_error_lists_the_present_ones(tmp_path):
+    import pytest
+    from failure_injection.joystick import resolve_device
+    sys_dir, dev_dir = fake_sysfs(tmp_path, [("Logitech Gamepad F710", ["js0", "event3"]),
+                                             ("AT Translated Set 2 keyboard", ["event0"])])
+    for spec, words in (("Xbox", ["no joystick named 'Xbox'", "'Logitech Gamepad F710' at", "js0"]),
+                        (f"{dev_dir}/event0", ["evdev node", "joydev", "Logitech"]),
+                        ("/dev/input/js9_missing", ["does not exist", "Logitech"])):
+        with pytest.raises(ValueError) as err:
+            resolve_device(spec, sys_dir, dev_dir)
+        for word in words:
+            assert word in str(err.value)

@@ -1,5 +1,8 @@
 """Linux joystick API reader (``/dev/input/js*``), for when the ROS ``joy`` driver is not installed.
 
+The device is chosen by path or by name (:func:`resolve_device`, from sysfs); an evdev path of a
+joystick is mapped to its joystick-API node.
+
 Each event is the kernel's ``struct js_event``: u32 time (ms), s16 value, u8 type, u8 number;
 type bit 0x01 = button, 0x02 = axis, 0x80 = initial state. Axes are scaled to [-1, 1] with the
 ``joy`` package's sign convention (stick up / left positive).
@@ -40,3 +43,57 @@ class JoystickState:
 def encode_event(kind: int, number: int, value: int, time_ms: int = 0) -> bytes:
     """One js_event as the kernel writes it (used by tests and device simulators)."""
     return JS_EVENT.pack(time_ms, value, kind, number)
+
+
+# ---------------------------------------------------------------------- device selection
+SYSFS_INPUT = "/sys/class/input"
+
+
+def list_joysticks(sysfs_dir=SYSFS_INPUT, dev_dir="/dev/input") -> list:
+    """[(name, joystick-API path, evdev path or "")] of the joysticks the kernel shows in ``sysfs_dir``.
+
+    Each input device appears in sysfs as ``jsN`` (the joystick API this reader speaks) and ``eventM``
+    (evdev) entries whose ``device`` link points at the same input device with its ``name``.
+    """
+    from pathlib import Path
+    root = Path(sysfs_dir)
+    by_device = {}
+    for entry in sorted(root.glob("js*")) + sorted(root.glob("event*")):
+        device = (entry / "device").resolve()
+        name_file = device / "name"
+        name = name_file.read_text().strip() if name_file.is_file() else "?"
+        slot = by_device.setdefault(str(device), {"name": name, "js": "", "event": ""})
+        slot["js" if entry.name.startswith("js") else "event"] = str(Path(dev_dir) / entry.name)
+    return [(d["name"], d["js"], d["event"]) for d in by_device.values() if d["js"]]
+
+
+def resolve_device(spec: str, sysfs_dir=SYSFS_INPUT, dev_dir="/dev/input") -> str:
+    """The joystick-API path for ``spec``: a js path, an evdev path of a joystick, or a joystick name.
+
+    An evdev node (``/dev/input/eventN``, ``...-event-joystick``) is mapped to the ``jsN`` node of the
+    same device: this reader speaks the joystick API, whose 8-byte events differ from evdev's 24-byte ones.
+    """
+    import os
+    from pathlib import Path
+    joysticks = list_joysticks(sysfs_dir, dev_dir)
+    present = "; ".join(f"'{n}' at {js}" + (f" (evdev {ev})" if ev else "") for n, js, ev in joysticks) or "none"
+    spec = str(spec).strip()
+    if spec.startswith("/"):
+        if not Path(spec).exists():
+            raise ValueError(f"joystick device {spec} does not exist; joysticks present: {present}")
+        base = Path(os.path.realpath(spec)).name
+        if base.startswith("js"):
+            return spec
+        if base.startswith("event"):
+            for _, js, ev in joysticks:
+                if ev and Path(ev).name == base:
+                    return js
+            raise ValueError(f"{spec} is an evdev node, not a joystick with a joystick-API twin "
+                             f"(load the joydev module: modprobe joydev); joysticks present: {present}")
+        return spec                      # a FIFO or other stream of js_events (replays, tests)
+    exact = [js for n, js, _ in joysticks if n.lower() == spec.lower()]
+    partial = [js for n, js, _ in joysticks if spec.lower() in n.lower()]
+    if len(exact) == 1 or (not exact and len(partial) == 1):
+        return (exact or partial)[0]
+    what = "several joysticks match" if len(exact or partial) > 1 else "no joystick named"
+    raise ValueError(f"{what} {spec!r}; joysticks present: {present}")
