@@ -21,13 +21,19 @@ def bench() -> list:
     drv = FleetDriver(world, "nominal", seed=0).drivers[0]
     pose = world.poses[0]
     x, y, yaw = pose
-    rate = _rate(lambda n: drv.step(n * 0.05, (x + 0.0125 * n * np.cos(yaw), y + 0.0125 * n * np.sin(yaw), yaw), 0.25))
+    def tick(n):
+        t = n * 0.05
+        drv.car.on_pose(t, x + 0.0125 * n * np.cos(yaw), y + 0.0125 * n * np.sin(yaw), yaw)   # the mocap pose
+        drv.car.on_perceived(t, np.zeros((0, 3)))
+        return drv.step(t, drv.simulated_detection((x + 0.0125 * n * np.cos(yaw), y + 0.0125 * n * np.sin(yaw), yaw)))
+    rate = _rate(tick)
     rows.append({"benchmark": "control", "metric": "planner+controller steps/s, 1 car (map lane lines)",
                  "value": round(rate, 1), "unit": "steps/s", "target": ">= 200"})
 
     world16 = World("minicity", n_cars=16, rng=np.random.default_rng(0), dt=0.01)
     fleet = FleetDriver(world16, "nominal", seed=0)
     world16.add_driver(fleet, period_s=0.05)
+    world16.step(20)                          # the cars have mocap poses and perception reports
     rate16 = _rate(lambda n: fleet(world16))
     rows.append({"benchmark": "control", "metric": "batch driver ticks/s, 16 cars (perception + plan + control)",
                  "value": round(rate16, 1), "unit": "ticks/s", "target": ">= 20"})

@@ -9,6 +9,8 @@
   <arg name="sim" default="true" doc="true: SIL topics; false: the car's real camera and motor driver"/>
   <arg name="failure" default="nominal" doc="nominal | periodic | lane_shift | speeding | manual"/>
   <arg name="profile" default="" doc="failure profile name or yaml path (default: the mode's profile)"/>
+  <arg name="allow_failure_injection" default="false" doc="sim:=false only: allow failure_status changes and set_failure_mode (shipped profiles by name) on a real car; ROS 1 has no authentication"/>
+  <arg name="inject" value="$(eval arg('sim') or arg('allow_failure_injection'))"/>
   <arg name="seed" default="0" doc="seed of the run's drawn parameters, routes and noise"/>
   <arg name="map" default="minicity"/>
   <arg name="joystick" default="false" doc="start joy_teleop (a person drives through the mux's teleop input)"/>
@@ -23,6 +25,8 @@
 
   <group ns="$(arg car)">
     <node pkg="failure_injection" type="failure_manager" name="failure_manager" output="screen" required="true">
+      <rosparam command="load" file="$(find failure_injection)/config/failure_manager.yaml"/>
+      <param name="allow_failure_injection" value="$(arg inject)"/>
       <param name="vehicle_id" value="$(arg car)"/>
       <param name="mode" value="$(arg failure)"/>
       <param name="profile" value="$(arg profile)"/>
@@ -44,11 +48,14 @@
       <param name="map" value="$(arg map)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="synthetic_manual_driver" value="$(arg sim)"/>
+      <param name="allow_failure_injection" value="$(arg inject)"/>
       <param name="planner/perception_timeout" value="$(arg perception_timeout)"/>
       <remap from="localization" to="$(arg mocap_topic)"/>
     </node>
 
     <node pkg="failure_injection" type="noisy_driver" name="noisy_driver" output="screen">
+      <rosparam command="load" file="$(find failure_injection)/config/noisy_driver.yaml"/>
+      <param name="allow_failure_injection" value="$(arg inject)"/>
       <param name="seed" value="$(arg seed)"/>
     </node>
 

@@ -151,3 +151,154 @@ def test_lane_detector_node_on_rendered_and_bad_frames(car):
     stream(pub, lambda: frame(img.tobytes()), 0.5, hz=10)
     assert len(lines.msgs[-1].lines) >= 2
     pub.unregister()
+
+
+# ---- issue 14 hole 4: the mux's limits, no reverse, stale stamps (through the real command_mux) ----
+def _outputs_while(pub, msg_fn, seconds, out, hz=50.0):
+    n0 = out.total
+    stream(pub, msg_fn, seconds, hz)
+    return out.msgs[n0 - out.total:]
+
+
+def test_mux_applies_rate_limits_and_never_reverses(car):
+    limits = load_limits()
+    out = TopicProbe(f"{NS}/ackermann_cmd", AckermannDriveStamped, keep=5000)
+    auto = rospy.Publisher(f"{NS}/autonomy/cmd", AckermannDriveStamped, queue_size=1)
+    safety = rospy.Publisher(f"{NS}/safety/cmd", AckermannDriveStamped, queue_size=1)
+    time.sleep(1.5)                                        # past any watchdog hold: output at rest
+    assert out.msgs[-1].drive.speed == 0.0
+    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.42, 1.2), 1.5, out)
+    t = np.array([m.header.stamp.to_sec() for m in msgs])
+    speed = np.array([m.drive.speed for m in msgs])
+    steer = np.array([m.drive.steering_angle for m in msgs])
+    dt = np.diff(t)
+    # a step from rest to 1.2 m/s and 0.42 rad is followed at the motor's and servo's limits only
+    assert speed[-1] == pytest.approx(1.2) and steer[-1] == pytest.approx(0.42)
+    assert np.all(np.diff(speed) <= limits.max_acceleration * dt + 0.01)
+    assert np.all(np.diff(steer) <= limits.max_steering_rate * dt + 0.02)
+    ramp = speed[(speed > 0.0) & (speed < 1.2)]
+    assert len(ramp) >= int(1.2 / limits.max_acceleration * 50) - 5     # ~0.6 s of ramp at 50 Hz
+    # slowing down to 0.2 m/s follows max_deceleration
+    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.0, 0.2), 1.0, out)
+    speed = np.array([m.drive.speed for m in msgs])
+    t = np.array([m.header.stamp.to_sec() for m in msgs])
+    assert speed[-1] == pytest.approx(0.2) and np.any((speed > 0.25) & (speed < 1.15))
+    assert np.all(np.diff(speed) >= -limits.max_deceleration * np.diff(t) - 0.01)
+    # the safety input asks for -0.5 m/s (reverse): the output stops at once and never reverses
+    msgs = _outputs_while(safety, lambda: ackermann(rospy.Time.now(), 0.0, -0.5), 1.0, out)
+    speed = np.array([m.drive.speed for m in msgs])
+    assert speed.min() == 0.0 and speed.max() <= 0.2 and np.all(speed[3:] == 0.0)   # allow_reverse false
+    for p in (auto, safety):
+        p.unregister()
+
+
+def test_mux_treats_stamp_zero_and_future_stamps_as_stale(car):
+    out = TopicProbe(f"{NS}/ackermann_cmd", AckermannDriveStamped, keep=5000)
+    selected = TopicProbe(f"{NS}/mux/selected", String)
+    auto = rospy.Publisher(f"{NS}/autonomy/cmd", AckermannDriveStamped, queue_size=1)
+    time.sleep(1.5)
+    # a good stream is selected and drives
+    _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.0, 0.3), 1.0, out)
+    assert selected.msgs[-1].data == "autonomy" and out.msgs[-1].drive.speed == pytest.approx(0.3)
+    # the same stream stamped 0: stale at once, the watchdog stops the car
+    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time(0), 0.0, 0.3), 1.0, out)
+    assert msgs[-1].drive.speed == 0.0 and selected.msgs[-1].data != "autonomy"
+    _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.0, 0.3), 2.0, out)
+    assert out.msgs[-1].drive.speed == pytest.approx(0.3)
+    # stamped an hour in the future: stale too
+    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now() + rospy.Duration(3600.0), 0.0, 0.3), 1.0, out)
+    assert msgs[-1].drive.speed == 0.0 and selected.msgs[-1].data != "autonomy"
+    auto.unregister()
+
+
+# ---- issue 14 hole 3: failure injection cannot be spoofed ----------------------------------------
+def _feed_autonomy(city, lane_id, s, seconds, gap_ahead=None):
+    """Mocap poses of a car standing on ``lane_id`` at station ``s`` and perceived_cars reports
+    (one car ``gap_ahead`` m ahead), at 50 Hz for ``seconds``."""
+    from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
+
+    from minicity_common.rosutil import pose_stamped, quaternion_from_yaw
+
+    pose_pub = _feed_autonomy.pubs.setdefault("pose", rospy.Publisher(f"{NS}/localization", PoseStamped, queue_size=10))
+    seen_pub = _feed_autonomy.pubs.setdefault("seen", rospy.Publisher(f"{NS}/perceived_cars", PoseArray, queue_size=1))
+    x, y, yaw = city.pose_at(lane_id, s, 0.0)
+    off = 0.165
+    end = time.time() + seconds
+    while time.time() < end:
+        stamp = rospy.Time.now()
+        pose_pub.publish(pose_stamped(stamp, x + off * math.cos(yaw), y + off * math.sin(yaw), yaw))
+        seen = PoseArray()
+        seen.header.stamp, seen.header.frame_id = stamp, "base_link"
+        if gap_ahead is not None:
+            seen.poses = [Pose(position=Point(x=gap_ahead, y=0.0), orientation=quaternion_from_yaw(0.0))]
+        seen_pub.publish(seen)
+        time.sleep(0.02)
+
+
+_feed_autonomy.pubs = {}
+
+
+def test_spoofed_failure_status_is_ignored_and_paths_refused(car):
+    from failure_injection.profiles import PROFILES_DIR
+
+    city = load_map("minicity")
+    lane_id = max((lid for lid in city.road_lane_ids()), key=lambda lid: city.lanes[lid].length)
+    status = TopicProbe(f"{NS}/plan/status", String)
+    cmd = TopicProbe(f"{NS}/autonomy_under_test/cmd_raw", AckermannDriveStamped, keep=2000)
+    noisy_in = rospy.Publisher(f"{NS}/autonomy/cmd_raw", AckermannDriveStamped, queue_size=1)
+    noisy_out = TopicProbe(f"{NS}/autonomy/cmd", AckermannDriveStamped, keep=5000)
+    switch = rospy.ServiceProxy(f"{NS}/set_failure_mode", SetFailureMode)
+    rospy.wait_for_service(f"{NS}/set_failure_mode", timeout=10)
+    assert switch(mode="nominal", profile="").success
+    # a nominal car standing 0.7 m behind another car: it holds (collision avoidance)
+    _feed_autonomy(city, lane_id, 0.6, 2.0, gap_ahead=0.7)
+    assert status.msgs[-1].data == "car_ahead" and cmd.msgs[-1].drive.speed == 0.0
+    # another node publishes the car's failure_status: 1.5 m/s, collision avoidance and rules off
+    spoof = rospy.Publisher(f"{NS}/failure_status", FailureStatus, queue_size=1, latch=True)
+    time.sleep(0.5)
+    spoof.publish(FailureStatus(vehicle_id=NS.strip("/"), mode="periodic", unsafe=True, profile="periodic",
+                                param_names=["collision_avoidance", "desired_speed", "ignore_traffic_rules",
+                                             "steering_amplitude", "steering_period"],
+                                param_values=[0.0, 1.5, 1.0, 0.4, 1.0]))
+    _feed_autonomy(city, lane_id, 0.6, 2.0, gap_ahead=0.7)
+    assert status.msgs[-1].data == "car_ahead" and max(m.drive.speed for m in cmd.msgs[-20:]) == 0.0
+    # nor does the noisy driver take the spoofed noise (0.4 rad sine): straight ahead stays straight
+    n0 = noisy_out.total
+    stream(noisy_in, lambda: ackermann(rospy.Time.now(), 0.0, 0.3), 1.5)
+    steer = [m.drive.steering_angle for m in noisy_out.msgs[n0 - noisy_out.total:]]
+    assert steer and max(abs(s) for s in steer) < 0.05
+    spoof.unregister()
+    # a profile given as a file path is refused, even one of the shipped files
+    reply = switch(mode="speeding", profile=str(PROFILES_DIR / "speeding.yaml"))
+    assert not reply.success and "never a path" in reply.message
+    # the genuine switch through this car's failure_manager is applied: the speeding car
+    # (collision avoidance off) drives on regardless of the car ahead
+    assert switch(mode="speeding", profile="speeding").success
+    _feed_autonomy(city, lane_id, 0.6, 2.0, gap_ahead=0.7)
+    assert status.msgs[-1].data == "driving" and cmd.msgs[-1].drive.speed > 0.1
+    assert switch(mode="nominal", profile="").success
+    noisy_in.unregister()
+
+
+def test_real_car_launch_disables_failure_injection(ros, rospy_node):
+    proc = ros.launch("launch/car.launch", car="hwcar", sim="false")
+    try:
+        rospy.wait_for_service("/hwcar/set_failure_mode", timeout=60)
+        status = TopicProbe("/hwcar/failure_status", FailureStatus)
+        assert status.wait(1, timeout=20).mode == "nominal"
+        switch = rospy.ServiceProxy("/hwcar/set_failure_mode", SetFailureMode)
+        reply = switch(mode="speeding", profile="speeding")
+        assert not reply.success and "disabled" in reply.message
+        time.sleep(1.0)
+        assert status.msgs[-1].mode == "nominal" and status.total == 1
+    finally:
+        ros.stop(proc)
+    # explicitly allowed on a real car: shipped profiles by name only
+    proc = ros.launch("launch/car.launch", car="hwcar2", sim="false", allow_failure_injection="true")
+    try:
+        rospy.wait_for_service("/hwcar2/set_failure_mode", timeout=60)
+        switch = rospy.ServiceProxy("/hwcar2/set_failure_mode", SetFailureMode)
+        assert switch(mode="speeding", profile="speeding").success
+        assert not switch(mode="speeding", profile="/tmp/speeding.yaml").success
+    finally:
+        ros.stop(proc)

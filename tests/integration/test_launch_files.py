@@ -41,3 +41,16 @@ def test_rviz_config_shows_the_detector_markers():
     cfg = yaml.safe_load((ROOT / "launch" / "minicity.rviz").read_text())
     topics = {d.get("Marker Topic") or d.get("Topic") for d in cfg["Visualization Manager"]["Displays"]}
     assert "/intersection/markers" in topics and "/car1/plan/path" in topics
+
+
+def test_real_car_has_failure_injection_off_unless_allowed():
+    def params(*args):
+        out = subprocess.run(["roslaunch", "--dump-params", str(ROOT / "launch" / "car.launch"), *args],
+                             capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        return yaml.safe_load(out.stdout)
+    nodes = ("failure_manager", "autonomy", "noisy_driver")
+    for args, allowed in ((("sim:=true",), True), (("sim:=false",), False),
+                          (("sim:=false", "allow_failure_injection:=true"), True)):
+        p = params(*args)
+        assert all(p[f"/car1/{n}/allow_failure_injection"] is allowed for n in nodes), args

@@ -104,5 +104,5 @@ def test_yaml_configs_load_and_bad_values_named(tmp_path):
     with pytest.raises(ValueError, match="limits.yaml.*max_speed"):
         load_limits(str(bad))
     bad.write_text("max_sped: 1\n")
-    with pytest.raises(ValueError, match="unknown limit parameter.*max_sped"):
+    with pytest.raises(ValueError, match="limits.yaml: unknown key.*max_sped"):
         load_limits(str(bad))

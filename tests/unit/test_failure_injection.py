@@ -57,7 +57,7 @@ def test_noisy_driver_yaml_and_errors(tmp_path):
     p = load_noisy_driver_params()
     assert 0.15 <= p.steering_amplitude <= 0.25 and 2 <= p.steering_period <= 4
     bad = tmp_path / "noisy.yaml"
-    bad.write_text("speed_noise_low: 0.3\nspeed_noise_high: 0.1\n")
+    bad.write_text("noise:\n  speed_noise_low: 0.3\n  speed_noise_high: 0.1\n")
     with pytest.raises(ValueError, match="speed_noise_low"):
         load_noisy_driver_params(str(bad))
 

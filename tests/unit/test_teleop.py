@@ -1,7 +1,8 @@
 """Joystick teleop mapping, deadman, malformed Joy, config validation."""
 import pytest
 
-from failure_injection.teleop import JoyRejected, TeleopConfig, joy_to_command, load_teleop_config, teleop_config_from_dict
+from failure_injection.teleop import JoyRejected, TeleopConfig, joy_to_command, load_teleop_config
+from minicity_common.params import params_from_dict
 
 
 def joy(axes_values=None, deadman=True, n_axes=6, n_buttons=11):
@@ -21,9 +22,9 @@ def test_axis_mapping_from_yaml():
 
 
 def test_deadzone_and_offset():
-    cfg = teleop_config_from_dict({"deadman_buttons": [0], "deadzone": 0.1, "axis_mappings": [
+    cfg = params_from_dict(TeleopConfig, {"deadman_buttons": [0], "deadzone": 0.1, "axis_mappings": [
         {"axis": 0, "target": "drive.speed", "scale": 1.0, "offset": 0.05},
-        {"axis": 1, "target": "drive.steering_angle", "scale": -0.4}]})
+        {"axis": 1, "target": "drive.steering_angle", "scale": -0.4}]}, "test")
     cmd = joy_to_command([0.05, 0.5], [1], cfg)
     assert cmd.speed == pytest.approx(0.05) and cmd.steering_angle == pytest.approx(-0.2)
 
@@ -44,15 +45,18 @@ def test_malformed_joy_rejected_with_reason():
 
 def test_bad_config_named():
     with pytest.raises(ValueError, match=r"teleop.yaml: axis_mappings\[0\]: target"):
-        teleop_config_from_dict({"axis_mappings": [{"axis": 1, "target": "drive.jump"}]}, source="teleop.yaml")
+        params_from_dict(TeleopConfig, {"axis_mappings": [{"axis": 1, "target": "drive.jump"}]}, "teleop.yaml")
     with pytest.raises(ValueError, match="exactly one axis to drive.steering_angle"):
-        teleop_config_from_dict({"axis_mappings": [{"axis": 1, "target": "drive.speed"}]})
+        params_from_dict(TeleopConfig, {"axis_mappings": [{"axis": 1, "target": "drive.speed"}]}, "teleop.yaml")
+    with pytest.raises(ValueError, match=r"teleop.yaml: unknown key.*deadzon\b"):
+        params_from_dict(TeleopConfig, {"deadzon": 0.1}, "teleop.yaml")
 
 
 def test_joystick_silent_stops_car_within_mux_timeout():
     from minicity_autonomy.mux import CommandMux
 
     mux = CommandMux()
+    mux.select(-1.0)                                     # at rest for a second
     cmd = joy_to_command(*joy({1: 0.5}))
     mux.update("teleop", 0.0, cmd.steering_angle, cmd.speed, cmd.deadman)
     assert mux.select(0.1)[2] == pytest.approx(0.4)

@@ -10,6 +10,7 @@ from failure_injection.modes import is_unsafe, mode_index
 from failure_injection.noisy_driver import NoisyDriver, NoisyDriverParams
 from failure_injection.profiles import draw_parameters, flat_parameters, load_profile
 from failure_injection.reckless_driver import RecklessDriver, RecklessDriverParams
+from minicity_common.params import params_from_dict
 
 CONTROLLER_KEYS = ("steering_gain", "lookahead_time", "speed_kp", "speed_ki")
 NOISE_KEYS = ("steering_amplitude", "steering_period", "speed_noise_low", "speed_noise_high", "speed_hold",
@@ -72,15 +73,17 @@ class ActiveFailure:
     def controller_overrides(self) -> dict:
         return {k: float(self.params[k]) for k in CONTROLLER_KEYS if k in self.params}
 
-    def make_noisy_driver(self, rng: np.random.Generator):
-        """The noise wrapper of the controller output, or None when this run adds no noise."""
+    def make_noisy_driver(self, rng: np.random.Generator, base: NoisyDriverParams = None):
+        """The noise wrapper of the controller output, or None when this run adds no noise.
+        ``base``: the noise parameters the profile does not set (default: the library defaults)."""
         values = {k: float(self.params[k]) for k in NOISE_KEYS if k in self.params}
         if self.mode != "periodic":
             values = {k: v for k, v in values.items() if k in ("steering_noise_std", "speed_noise_std")}
             if not any(values.values()):
                 return None
             values.update(steering_amplitude=0.0, speed_noise_low=0.0, speed_noise_high=0.0)
-        return NoisyDriver(NoisyDriverParams.from_dict(values, source=f"profile {self.profile}"), rng)
+        defaults = {k: v for k, v in vars(base or NoisyDriverParams()).items() if k not in values}
+        return NoisyDriver(params_from_dict(NoisyDriverParams, {**defaults, **values}, f"profile {self.profile}"), rng)
 
     def make_reckless_driver(self, rng: np.random.Generator, wheelbase: float, max_steering_angle: float):
         """The synthetic reckless human of the manual mode (SIL), or None for other modes."""
@@ -88,4 +91,19 @@ class ActiveFailure:
             return None
         values = {k[len(RECKLESS_PREFIX):]: float(v) for k, v in self.params.items() if k.startswith(RECKLESS_PREFIX)}
         values.update(wheelbase=wheelbase, max_steering_angle=max_steering_angle)
-        return RecklessDriver(RecklessDriverParams.from_dict(values, source=f"profile {self.profile}"), rng)
+        return RecklessDriver(params_from_dict(RecklessDriverParams, values, f"profile {self.profile}"), rng)
+
+
+def status_rejection(callerid: str, expected_publisher: str, allow_injection: bool) -> str:
+    """Why a car node must ignore a ``failure_status`` message, or "" to apply it.
+
+    ROS 1 has no authentication, so a car applies a failure status only when failure injection is
+    enabled on it (``allow_failure_injection``: the SIL, or explicitly on a real car) and only from
+    its own failure_manager (``expected_publisher``, the resolved node name), identified by the
+    message's caller id.
+    """
+    if not allow_injection:
+        return "failure injection is disabled on this car (allow_failure_injection false)"
+    if callerid != expected_publisher:
+        return f"published by {callerid or 'an unknown node'!s}, not by this car's {expected_publisher}"
+    return ""

@@ -8,13 +8,14 @@ noise. Optional white noise (``steering_noise_std``, ``speed_noise_std``) lets n
 a little actuation jitter too. Config: config/noisy_driver.yaml.
 """
 import math
-import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-import yaml
 
-DEFAULT_NOISY_DRIVER_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "noisy_driver.yaml")
+from minicity_common.params import ParameterError, load_params_yaml, require_finite
+
+DEFAULT_NOISY_DRIVER_PATH = Path(__file__).resolve().parents[2] / "config" / "noisy_driver.yaml"
 
 
 @dataclass
@@ -29,30 +30,39 @@ class NoisyDriverParams:
     speed_noise_std: float = 0.0  # m/s
 
     def __post_init__(self):
+        self.validate("noisy driver")
+
+    def validate(self, origin: str):
+        names = [f for f in self.__dataclass_fields__ if f != "steering_phase"]
+        require_finite(origin, **{f: getattr(self, f) for f in names})
+        if self.steering_phase is not None:
+            require_finite(origin, steering_phase=self.steering_phase)
+            self.steering_phase = float(self.steering_phase)
+        for f in names:
+            setattr(self, f, float(getattr(self, f)))
         if self.steering_period <= 0 or self.speed_hold <= 0:
-            raise ValueError("noisy driver: steering_period and speed_hold must be > 0 s")
+            raise ParameterError(f"{origin}: 'steering_period' and 'speed_hold' must be > 0 s")
         if self.speed_noise_low > self.speed_noise_high:
-            raise ValueError(
-                f"noisy driver: speed_noise_low ({self.speed_noise_low}) > speed_noise_high ({self.speed_noise_high})")
+            raise ParameterError(f"{origin}: 'speed_noise_low' ({self.speed_noise_low}) > 'speed_noise_high' "
+                                 f"({self.speed_noise_high})")
         if self.steering_amplitude < 0 or self.steering_noise_std < 0 or self.speed_noise_std < 0:
-            raise ValueError("noisy driver: amplitudes and noise std must be >= 0")
-
-    @classmethod
-    def from_dict(cls, values: dict, source: str = "<dict>"):
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown noisy-driver parameter(s) {unknown}; known: {sorted(known)}")
-        try:
-            return cls(**{k: (None if v is None else float(v)) for k, v in values.items()})
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{source}: {exc}") from None
+            raise ParameterError(f"{origin}: amplitudes and noise std must be >= 0")
 
 
-def load_noisy_driver_params(path: str = None) -> NoisyDriverParams:
-    path = os.path.abspath(path or DEFAULT_NOISY_DRIVER_PATH)
-    with open(path) as f:
-        return NoisyDriverParams.from_dict(yaml.safe_load(f) or {}, source=path)
+@dataclass
+class NoisyDriverNodeParams:
+    """The noisy_driver node's parameters (config/noisy_driver.yaml)."""
+
+    seed: int = 0
+    allow_failure_injection: bool = True
+    failure_manager: str = "failure_manager"
+    noise: NoisyDriverParams = field(default_factory=NoisyDriverParams)
+
+
+def load_noisy_driver_params(path=None) -> NoisyDriverParams:
+    """The default noise (``noise:`` section of config/noisy_driver.yaml)."""
+    return load_params_yaml(NoisyDriverParams, path if path is not None else DEFAULT_NOISY_DRIVER_PATH,
+                            "noisy driver", section="noise")
 
 
 class NoisyDriver:

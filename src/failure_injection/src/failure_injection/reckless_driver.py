@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from minicity_common.geometry import lookahead_point, to_base_link
+from minicity_common.params import ParameterError, require_finite
 
 
 @dataclass
@@ -40,20 +41,16 @@ class RecklessDriverParams:
     lift_amplitude: float = 0.15  # m/s
 
     def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"reckless driver: {f.name} must be a finite number >= 0, got {value!r}")
-        if self.lookahead <= 0 or self.wheelbase <= 0 or self.steering_update_period <= 0:
-            raise ValueError("reckless driver: lookahead, wheelbase and steering_update_period must be > 0")
+        self.validate("reckless driver")
 
-    @classmethod
-    def from_dict(cls, values: dict, source: str = "<dict>"):
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown reckless-driver parameter(s) {unknown}; known: {sorted(known)}")
-        return cls(**{k: float(v) for k, v in values.items()})
+    def validate(self, origin: str):
+        require_finite(origin, **{f.name: getattr(self, f.name) for f in fields(self)})
+        for f in fields(self):
+            if getattr(self, f.name) < 0:
+                raise ParameterError(f"{origin}: '{f.name}' must be a finite number >= 0, got {getattr(self, f.name)!r}")
+            setattr(self, f.name, float(getattr(self, f.name)))
+        if self.lookahead <= 0 or self.wheelbase <= 0 or self.steering_update_period <= 0:
+            raise ParameterError(f"{origin}: 'lookahead', 'wheelbase' and 'steering_update_period' must be > 0")
 
 
 class RecklessDriver:

@@ -7,12 +7,12 @@ with too few axes/buttons or non-finite values raises :class:`JoyRejected` with 
 the node stops the car.
 """
 import math
-import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
-import yaml
+from minicity_common.params import ParameterError, load_params_yaml, params_from_dict
 
-DEFAULT_TELEOP_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "teleop.yaml")
+DEFAULT_TELEOP_PATH = Path(__file__).resolve().parents[2] / "config" / "teleop.yaml"
 TARGETS = ("drive.speed", "drive.steering_angle")
 
 
@@ -35,6 +35,36 @@ class TeleopConfig:
                                                          AxisMapping(3, "drive.steering_angle", 0.42)])
     deadzone: float = 0.05
 
+    def validate(self, origin: str):
+        buttons = self.deadman_buttons
+        if (not isinstance(buttons, list)
+                or not all(isinstance(b, int) and not isinstance(b, bool) and b >= 0 for b in buttons)):
+            raise ParameterError(f"{origin}: 'deadman_buttons' must be a list of button indices >= 0, got {buttons!r}")
+        if not isinstance(self.axis_mappings, list):
+            raise ParameterError(f"{origin}: 'axis_mappings' must be a list, got {self.axis_mappings!r}")
+        mappings = []
+        for i, m in enumerate(self.axis_mappings):
+            where = f"{origin}: axis_mappings[{i}]"
+            if isinstance(m, AxisMapping):
+                m = vars(m)
+            if not isinstance(m, dict):
+                raise ParameterError(f"{where}: expected keys axis, target, scale, offset; got {m!r}")
+            m = params_from_dict(AxisMapping, m, f"{origin}/axis_mappings[{i}]")
+            if not isinstance(m.axis, int) or isinstance(m.axis, bool) or m.axis < 0:
+                raise ParameterError(f"{where}: axis must be an index >= 0, got {m.axis!r}")
+            if m.target not in TARGETS:
+                raise ParameterError(f"{where}: target must be one of {TARGETS}, got {m.target!r}")
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                       for v in (m.scale, m.offset)):
+                raise ParameterError(f"{where}: scale and offset must be numbers")
+            mappings.append(AxisMapping(m.axis, m.target, float(m.scale), float(m.offset)))
+        for target in TARGETS:
+            if sum(m.target == target for m in mappings) != 1:
+                raise ParameterError(f"{origin}: axis_mappings must map exactly one axis to {target}")
+        if isinstance(self.deadzone, bool) or not isinstance(self.deadzone, (int, float)) or not 0 <= self.deadzone < 1:
+            raise ParameterError(f"{origin}: 'deadzone' must be in [0, 1), got {self.deadzone!r}")
+        self.deadman_buttons, self.axis_mappings, self.deadzone = list(buttons), mappings, float(self.deadzone)
+
     @property
     def min_axes(self) -> int:
         return 1 + max((m.axis for m in self.axis_mappings), default=-1)
@@ -44,40 +74,8 @@ class TeleopConfig:
         return 1 + max(self.deadman_buttons, default=-1)
 
 
-def teleop_config_from_dict(values: dict, source: str = "<dict>") -> TeleopConfig:
-    known = {"deadman_buttons", "axis_mappings", "deadzone"}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"{source}: unknown teleop parameter(s) {unknown}; known: {sorted(known)}")
-    buttons = values.get("deadman_buttons", [4])
-    if not isinstance(buttons, list) or not all(isinstance(b, int) and b >= 0 for b in buttons):
-        raise ValueError(f"{source}: deadman_buttons must be a list of button indices >= 0, got {buttons!r}")
-    mappings = []
-    for i, m in enumerate(values.get("axis_mappings", [])):
-        where = f"{source}: axis_mappings[{i}]"
-        if not isinstance(m, dict) or set(m) - {"axis", "target", "scale", "offset"}:
-            raise ValueError(f"{where}: expected keys axis, target, scale, offset; got {m!r}")
-        if not isinstance(m.get("axis"), int) or m["axis"] < 0:
-            raise ValueError(f"{where}: axis must be an index >= 0, got {m.get('axis')!r}")
-        if m.get("target") not in TARGETS:
-            raise ValueError(f"{where}: target must be one of {TARGETS}, got {m.get('target')!r}")
-        try:
-            mappings.append(AxisMapping(m["axis"], m["target"], float(m.get("scale", 1.0)), float(m.get("offset", 0.0))))
-        except (TypeError, ValueError):
-            raise ValueError(f"{where}: scale and offset must be numbers") from None
-    for target in TARGETS:
-        if sum(m.target == target for m in mappings) != 1:
-            raise ValueError(f"{source}: axis_mappings must map exactly one axis to {target}")
-    deadzone = values.get("deadzone", 0.05)
-    if not isinstance(deadzone, (int, float)) or not 0 <= deadzone < 1:
-        raise ValueError(f"{source}: deadzone must be in [0, 1), got {deadzone!r}")
-    return TeleopConfig(list(buttons), mappings, float(deadzone))
-
-
-def load_teleop_config(path: str = None) -> TeleopConfig:
-    path = os.path.abspath(path or DEFAULT_TELEOP_PATH)
-    with open(path) as f:
-        return teleop_config_from_dict(yaml.safe_load(f) or {}, source=path)
+def load_teleop_config(path=None) -> TeleopConfig:
+    return load_params_yaml(TeleopConfig, path if path is not None else DEFAULT_TELEOP_PATH, "teleop")
 
 
 @dataclass

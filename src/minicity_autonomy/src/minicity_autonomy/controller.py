@@ -4,16 +4,16 @@ The controller tracks a path given as points in the world frame (pass the car's 
 base_link (pass ``pose=(0, 0, 0)``). Output: (steering angle rad, speed m/s), clamped to the limits.
 """
 import math
-import os
 from dataclasses import dataclass, fields
 
 import numpy as np
-import yaml
 
 from minicity_autonomy.limits import Limits, clamp_command
+from minicity_autonomy.package_paths import CONFIG_DIR
 from minicity_common.geometry import lookahead_point, to_base_link  # noqa: F401 (used below and re-exported to tests)
+from minicity_common.params import ParameterError, load_params_yaml, require_finite
 
-DEFAULT_CONTROLLER_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "controller.yaml")
+DEFAULT_CONTROLLER_PATH = CONFIG_DIR / "controller.yaml"
 
 
 @dataclass
@@ -31,32 +31,22 @@ class ControllerParams:
     speed_ramp: float = 1.0
 
     def __post_init__(self):
+        self.validate("controller")
+
+    def validate(self, origin: str):
+        require_finite(origin, **{f.name: getattr(self, f.name) for f in fields(self)})
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"controller: {f.name} must be a finite number >= 0, got {value!r}")
+            if getattr(self, f.name) < 0:
+                raise ParameterError(f"{origin}: '{f.name}' must be >= 0, got {getattr(self, f.name)!r}")
+            setattr(self, f.name, float(getattr(self, f.name)))
         if self.wheelbase <= 0 or self.lookahead_min <= 0:
-            raise ValueError("controller: wheelbase and lookahead_min must be > 0")
+            raise ParameterError(f"{origin}: 'wheelbase' and 'lookahead_min' must be > 0")
         if self.lookahead_max < self.lookahead_min:
-            raise ValueError("controller: lookahead_max must be >= lookahead_min")
+            raise ParameterError(f"{origin}: 'lookahead_max' must be >= lookahead_min")
 
 
-def controller_params_from_dict(values: dict, source: str = "<dict>") -> ControllerParams:
-    known = {f.name for f in fields(ControllerParams)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"{source}: unknown controller parameter(s) {unknown}; known: {sorted(known)}")
-    try:
-        return ControllerParams(**{k: float(v) for k, v in values.items()})
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: {exc}") from None
-
-
-def load_controller_params(path: str = None) -> ControllerParams:
-    path = os.path.abspath(path or DEFAULT_CONTROLLER_PATH)
-    with open(path) as f:
-        values = yaml.safe_load(f) or {}
-    return controller_params_from_dict(values, source=path)
+def load_controller_params(path=None) -> ControllerParams:
+    return load_params_yaml(ControllerParams, path if path is not None else DEFAULT_CONTROLLER_PATH, "controller")
 
 
 @dataclass

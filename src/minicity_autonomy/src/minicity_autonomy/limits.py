@@ -1,11 +1,11 @@
 """Physical limits of a MiniCity car and the clamps every outgoing command goes through."""
 import math
-import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-import yaml
+from minicity_autonomy.package_paths import CONFIG_DIR
+from minicity_common.params import ParameterError, load_params_yaml, require_finite
 
-DEFAULT_LIMITS_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "limits.yaml")
+DEFAULT_LIMITS_PATH = CONFIG_DIR / "limits.yaml"
 
 
 @dataclass(frozen=True)
@@ -20,34 +20,22 @@ class Limits:
     max_deceleration: float = 3.0  # m/s^2
 
     def __post_init__(self):
+        self.validate("limits")
+
+    def validate(self, origin: str):
+        require_finite(origin, **{f: getattr(self, f) for f in self.__dataclass_fields__})
         for name in ("max_steering_angle", "max_steering_rate", "max_speed", "max_acceleration", "max_deceleration"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"limits: {name} must be a positive finite number, got {value!r}")
-        if not (math.isfinite(self.min_speed) and self.min_speed <= 0):
-            raise ValueError(f"limits: min_speed must be <= 0 (reverse limit), got {self.min_speed!r}")
+            if not getattr(self, name) > 0:
+                raise ParameterError(f"{origin}: '{name}' must be a positive finite number, got {getattr(self, name)!r}")
+        if not self.min_speed <= 0:
+            raise ParameterError(f"{origin}: 'min_speed' must be <= 0 (reverse limit), got {self.min_speed!r}")
+        for name in self.__dataclass_fields__:
+            object.__setattr__(self, name, float(getattr(self, name)))
 
 
-def limits_from_dict(values: dict, source: str = "<dict>") -> Limits:
-    """Build :class:`Limits` from a mapping; unknown keys or bad values raise ValueError naming ``source``."""
-    known = {f.name for f in fields(Limits)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"{source}: unknown limit parameter(s) {unknown}; known: {sorted(known)}")
-    try:
-        return Limits(**{k: float(v) for k, v in values.items()})
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: {exc}") from None
-
-
-def load_limits(path: str = None) -> Limits:
+def load_limits(path=None) -> Limits:
     """Load limits from a yaml file (default: the package's config/limits.yaml)."""
-    path = os.path.abspath(path or DEFAULT_LIMITS_PATH)
-    with open(path) as f:
-        values = yaml.safe_load(f) or {}
-    if not isinstance(values, dict):
-        raise ValueError(f"{path}: expected a mapping of limit parameters")
-    return limits_from_dict(values, source=path)
+    return load_params_yaml(Limits, path if path is not None else DEFAULT_LIMITS_PATH, "limits")
 
 
 def clamp_command(steer: float, speed: float, limits: Limits) -> tuple:

@@ -17,13 +17,15 @@ Perceived cars are relative positions ``(x, y[, yaw])`` in base_link, as the car
 would report them; the planner never looks at other cars' global state.
 """
 import math
-import os
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-import yaml
 
-DEFAULT_PLANNER_PATH = os.path.join(os.path.dirname(__file__), "..", "..", "config", "planner.yaml")
+from minicity_autonomy.package_paths import CONFIG_DIR
+from minicity_common.geometry import to_base_link
+from minicity_common.params import ParameterError, load_params_yaml
+
+DEFAULT_PLANNER_PATH = CONFIG_DIR / "planner.yaml"
 ROLES = ("left", "right", "center")
 
 # stop reasons
@@ -75,56 +77,38 @@ class PlannerParams:
     perception_timeout: float = 0.5
 
     def __post_init__(self):
-        if self.route_mode not in ("scripted", "random"):
-            raise ValueError(f"planner: route_mode must be 'scripted' or 'random', got {self.route_mode!r}")
-        bad = [t for t in self.route_turns if t not in ("left", "straight", "right")]
-        if bad or not self.route_turns:
-            raise ValueError(f"planner: route_turns must be a non-empty list of left/straight/right, got {self.route_turns!r}")
+        self.validate("planner")
+
+    def validate(self, origin: str):
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float) and not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"planner: {f.name} must be a finite number >= 0, got {value!r}")
-        if self.path_step <= 0 or self.path_length <= self.path_step:
-            raise ValueError("planner: need 0 < path_step < path_length")
-        if not 0 <= self.detection_weight <= 1:
-            raise ValueError(f"planner: detection_weight must be in [0, 1], got {self.detection_weight}")
-        if self.route_horizon < 2:
-            raise ValueError("planner: route_horizon must be >= 2 lanes")
-
-    @classmethod
-    def from_dict(cls, values: dict, source: str = "<dict>"):
-        types = {f.name: f.type for f in fields(cls)}
-        unknown = sorted(set(values) - set(types))
-        if unknown:
-            raise ValueError(f"{source}: unknown planner parameter(s) {unknown}; known: {sorted(types)}")
-        kwargs = {}
-        for k, v in values.items():
-            default = getattr(cls, k, None) if k not in ("route_turns",) else None
+            value, default = getattr(self, f.name), getattr(PlannerParams, f.name, None)
             if isinstance(default, bool):
-                if not isinstance(v, bool):
-                    raise ValueError(f"{source}: planner parameter {k} must be true or false, got {v!r}")
-                kwargs[k] = v
-            elif isinstance(default, float):
-                try:
-                    kwargs[k] = float(v)
-                except (TypeError, ValueError):
-                    raise ValueError(f"{source}: planner parameter {k} must be a number, got {v!r}") from None
-            elif isinstance(default, int):
-                kwargs[k] = int(v)
-            else:
-                kwargs[k] = v
-        try:
-            return cls(**kwargs)
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+                if not isinstance(value, bool):
+                    raise ParameterError(f"{origin}: '{f.name}' must be true or false, got {value!r}")
+            elif isinstance(default, (int, float)):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ParameterError(f"{origin}: '{f.name}' must be a number, got {value!r}")
+                if not (math.isfinite(value) and value >= 0):
+                    raise ParameterError(f"{origin}: '{f.name}' must be a finite number >= 0, got {value!r}")
+                setattr(self, f.name, type(default)(value))
+        if self.route_mode not in ("scripted", "random"):
+            raise ParameterError(f"{origin}: 'route_mode' must be 'scripted' or 'random', got {self.route_mode!r}")
+        if (not isinstance(self.route_turns, (list, tuple)) or not self.route_turns
+                or any(t not in ("left", "straight", "right") for t in self.route_turns)):
+            raise ParameterError(f"{origin}: 'route_turns' must be a non-empty list of left/straight/right, "
+                                 f"got {self.route_turns!r}")
+        self.route_turns = list(self.route_turns)
+        if self.path_step <= 0 or self.path_length <= self.path_step:
+            raise ParameterError(f"{origin}: need 0 < path_step < path_length")
+        if not 0 <= self.detection_weight <= 1:
+            raise ParameterError(f"{origin}: 'detection_weight' must be in [0, 1], got {self.detection_weight}")
+        if self.route_horizon < 2:
+            raise ParameterError(f"{origin}: 'route_horizon' must be >= 2 lanes")
 
 
-def load_planner_params(path: str = None, **overrides) -> PlannerParams:
-    path = os.path.abspath(path or DEFAULT_PLANNER_PATH)
-    with open(path) as f:
-        values = yaml.safe_load(f) or {}
-    values.update(overrides)
-    return PlannerParams.from_dict(values, source=path)
+def load_planner_params(path=None, **overrides) -> PlannerParams:
+    return load_params_yaml(PlannerParams, path if path is not None else DEFAULT_PLANNER_PATH, "planner",
+                            overrides=overrides)
 
 
 @dataclass
@@ -345,13 +329,6 @@ def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) ->
     return None
 
 
-def to_base_link(points, pose) -> np.ndarray:
-    x, y, yaw = pose[:3]
-    c, s = math.cos(yaw), math.sin(yaw)
-    d = np.asarray(points, dtype=float)[:, :2] - (x, y)
-    return np.column_stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]))
-
-
 def to_world(points_bl, pose) -> np.ndarray:
     x, y, yaw = pose[:3]
     c, s = math.cos(yaw), math.sin(yaw)
@@ -378,7 +355,7 @@ def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, latera
     right = centerline_world + (-0.5 * lane_width + lateral_offset_m) * normals
     out = {}
     for role, line in (("center", center), ("right", right)):
-        bl = to_base_link(line, pose)
+        bl = to_base_link(line, tuple(pose[:3]))
         rng = np.hypot(bl[:, 0], bl[:, 1])
         keep = (bl[:, 0] >= view_min) & (rng <= view_max) & (np.abs(np.arctan2(bl[:, 1], bl[:, 0])) <= fov / 2)
         if skip_mask is not None:

@@ -5,10 +5,10 @@ Composes the library objects the ROS nodes use, wired the way the nodes wire the
 * :class:`minicity_sim.world.World` + :class:`minicity_sim.mocap.Mocap` (the sim node),
 * :class:`minicity_experiments.driver.FleetDriver` with each car's failure profile and the lane
   observation model (:class:`minicity_experiments.lane_observation.LaneObservationModel`),
-* per car an :class:`minicity_autonomy.intersection_client.IntersectionClient`, stepped like
-  ``nodes/autonomy`` does: ``step`` with the last plan -> reservation request -> ``on_reply``,
-  ``to_release`` -> release, ``permission`` into the planner, ``safety_stop`` -> the mux's
-  ``safety/stop`` request,
+* per car the car's step (:class:`minicity_autonomy.car_step.CarStep`, what ``nodes/autonomy``
+  calls) fed the session's mocap samples and stamped perception reports, never the ground truth;
+  its intersection client's requests reach the reservation manager (``_reserve``, the service) and
+  its releases ``_release`` (the topic); its safety stop goes to the car's mux in the same tick,
 * the intersection computer's step, :class:`intersection_manager.intersection_step.IntersectionStep`,
   the one the nodes call: every visible noisy mocap pose with its stamp (as a PoseStamped's fields)
   and the sim clock's now -> validation and windows -> one batched tick each time a new 2 Hz
@@ -18,8 +18,8 @@ Composes the library objects the ROS nodes use, wired the way the nodes wire the
   :class:`~intersection_manager.intersection_step.ReservationStep`, which also serves the
   requests and releases).
 
-The in-process hops have no latency except one control period for the safety stop (the ROS
-autonomy node publishes the stop after planning; here it is applied at the next control tick).
+The in-process hops have no latency (the ROS hops take a few ms; the mocap poses carry the sim
+node's stamps).
 Differences from ROS: none in the logic; the reservation manager knows the flagged car's position
 from the first flag (the node subscribes to its pose on the first flag and uses the whole box once).
 
@@ -44,23 +44,14 @@ from minicity_autonomy.package_paths import CONFIG_DIR as _AUTONOMY_CONFIG_DIR
 from intersection_manager.intersection_step import MocapPose
 
 AUTONOMY_CONFIG = _AUTONOMY_CONFIG_DIR / "autonomy.yaml"
-SAFETY_STOP_REASON = "safety/stop"   # the reason the command_mux node uses for the safety/stop topic
 
 
 def load_client_params(path=AUTONOMY_CONFIG):
     """IntersectionClient parameters from the autonomy node's yaml (``intersection:`` section)."""
     from minicity_autonomy.intersection_client import ClientParams
+    from minicity_common.params import load_params_yaml
 
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"cannot read autonomy config {path}: {exc}") from exc
-    section = doc.get("intersection", {}) if isinstance(doc, dict) else {}
-    try:
-        return ClientParams(**(section or {}))
-    except TypeError as exc:
-        raise ValueError(f"{path}: intersection: {exc}") from None
+    return load_params_yaml(ClientParams, path, "autonomy", section="intersection")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -288,7 +279,6 @@ class BatchCity:
         from intersection_manager.reservations import ReservationManager, ReservationParams
         from failure_injection.modes import is_unsafe
         from minicity_experiments.driver import FleetDriver
-        from minicity_autonomy.intersection_client import IntersectionClient
         from minicity_common.map import CityMap, load_map
         from minicity_sim.mocap import Mocap, MocapParams
         from minicity_sim.world import World
@@ -318,8 +308,14 @@ class BatchCity:
             self.lanes = LaneObservationModel(LaneObservationParams.from_yaml(), n, np.random.default_rng(s_lanes))
         else:
             self.lanes = None
+        # the cars, fed as the nodes are: the session's mocap samples (on_mocap in step), stamped
+        # perception; reservations through _reserve/_release (the service and topic of the nodes)
+        from minicity_autonomy.car_step import load_autonomy_params
+
+        autonomy = replace(load_autonomy_params(), intersection=client_params or load_client_params())
         self.fleet = FleetDriver(self.world, [m for _, m in cars], seed=int(s_fleet.generate_state(1)[0]),
-                                 detections=self.lanes, permissions=self._permission)
+                                 detections=self.lanes, reserve=self._reserve, release=self._release,
+                                 mocap="external", autonomy_params=autonomy)
         if self.lanes is not None:
             self.lanes.bind(self.fleet)
         self.modes = [d.mode for d in self.fleet.drivers]
@@ -370,8 +366,7 @@ class BatchCity:
             self.manager = ReservationManager(self.map, intersection_id, rparams, known_vehicles=self.names)
         self.reservation_step = ReservationStep(self.manager) if self.manager is not None else None
         self.intersection = IntersectionStep(detector_step, self.reservation_step, flags_to_reservations=self.warnings_enabled)
-        cparams = client_params or load_client_params()
-        self.clients = [IntersectionClient(cparams) for _ in range(n)]
+        self.clients = [d.car.client for d in self.fleet.drivers]     # each car step's intersection client
         self.control_period_s = float(control_period_s)
         self.world.add_driver(self.fleet, self.control_period_s)
 
@@ -387,36 +382,25 @@ class BatchCity:
                                      "stop_line_margin")}
         self._inside = np.zeros(n, bool)
 
-    # ---- the car side (nodes/autonomy), run by FleetDriver before each car's planning step ----
-    def _permission(self, world, i, driver):
-        t = world.t
-        client = self.clients[i]
-        prev = self.fleet.outputs[i]
-        plan = prev.plan if prev is not None else None
-        driver.mux.request_stop(t, client.safety_stop(t, plan, driver.planner.params.ignore_traffic_rules),
-                                SAFETY_STOP_REASON)
-        request = client.step(t, plan, driver.planner.params.desired_speed)
-        name = self.names[i]
-        if client.to_release is not None:
-            if self.reservation_step is not None:
-                freed = self.reservation_step.release(int(client.to_release))
-                self.result.releases.append({"t": round(t, 3), "vehicle": name, "id": int(client.to_release),
-                                             "freed": len(freed)})
-            client.to_release = None
-        if request is not None:
-            if self.reservation_step is None:
-                client.on_unavailable()
-            else:
-                d = self.reservation_step.request(name, request.entry_lane, request.turn, request.arrival_time,
-                                                  request.speed, t)
-                r = d.reservation
-                client.on_reply(request, d.granted, r.id if r is not None else 0,
-                                r.valid_until if r is not None else 0.0)
-                self.result.requests.append({"t": round(t, 3), "vehicle": name, "lane": request.entry_lane,
-                                             "turn": request.turn, "arrival": round(request.arrival_time, 3),
-                                             "granted": bool(d.granted), "reason": d.reason,
-                                             "id": r.id if r is not None else 0})
-        return client.permission(t)
+    # ---- the car side: what nodes/autonomy's service call and release topic reach ----------------
+    def _reserve(self, i, t, request):
+        """A car's reservation request (the request_reservation service): (granted, id, valid_until) or
+        None when there is no reservation manager (the car then uses the all-way stop)."""
+        if self.reservation_step is None:
+            return None
+        d = self.reservation_step.request(self.names[i], request.entry_lane, request.turn, request.arrival_time,
+                                          request.speed, t)
+        r = d.reservation
+        self.result.requests.append({"t": round(t, 3), "vehicle": self.names[i], "lane": request.entry_lane,
+                                     "turn": request.turn, "arrival": round(request.arrival_time, 3),
+                                     "granted": bool(d.granted), "reason": d.reason, "id": r.id if r is not None else 0})
+        return d.granted, r.id if r is not None else 0, r.valid_until if r is not None else 0.0
+
+    def _release(self, i, t, reservation_id):
+        if self.reservation_step is not None:
+            freed = self.reservation_step.release(int(reservation_id))
+            self.result.releases.append({"t": round(t, 3), "vehicle": self.names[i], "id": int(reservation_id),
+                                         "freed": len(freed)})
 
     # ---- the intersection computer (nodes/failure_detector + nodes/reservation_manager) --------
     def _record_tick(self, t, out):
@@ -502,6 +486,8 @@ class BatchCity:
                                        "near_box": bool(self.map.near_intersection_many([[ev.x, ev.y]],
                                                                                          self.near_box_margin_m)[0])})
         sample = self.mocap.poll(t, w.poses)
+        if sample is not None:
+            self.fleet.on_mocap(t, sample[1], sample[2])     # the cars' localization (the sim node's stamp)
         if sample is not None and self.online is not None:
             stamp, visible, noisy = sample
             poses = [MocapPose.from_yaw(self.names[j], stamp, *noisy[j]) for j in np.flatnonzero(visible)]

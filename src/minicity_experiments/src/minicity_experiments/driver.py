@@ -1,29 +1,62 @@
-"""One car's onboard decision/control chain, and a batch driver for the SIL World.
+"""The cars of the batch SIL: the same pieces as the car's nodes, composed in the same order.
 
-Chain (same functions the ROS nodes call): planner -> controller -> failure wrapper (noisy driver
-for ``periodic``; the synthetic reckless driver replaces the controller for ``manual``) -> mux
-(autonomy input, safety stop requests, watchdog, final clamp).
+Per car (as ``nodes/autonomy`` -> ``nodes/noisy_driver`` -> ``nodes/command_mux``):
+:class:`minicity_autonomy.car_step.CarStep` (mocap localization -> perceived cars with their
+stamps -> intersection client -> planner -> controller, or the synthetic reckless driver of the
+manual mode) -> :class:`failure_injection.noisy_driver.NoisyDriver` (periodic control failure) ->
+:class:`minicity_autonomy.mux.CommandMux` (safety stop, watchdog, clamp, rate limits).
 
-* :class:`AutonomyDriver` - one car. ``step(t, pose, ...)`` -> :class:`DriverOutput`.
-* :class:`FleetDriver` - N AutonomyDrivers as a ``World.add_driver`` callback: reads the world's
-  poses and speeds, gives each car only what its own sensors see (``minicity_sim.perception``) and
-  a lane detection (the world's camera + detector when supplied, else the HD-map lane-line
-  stand-in :func:`minicity_autonomy.planner.map_lane_lines` with the lane-offset hook).
+* :class:`AutonomyDriver` - one car. Feed it what the nodes get (``car.on_pose`` with mocap poses,
+  ``car.on_perceived`` with stamped reports), then ``step(t, lane_detection, reserve, release)``.
+* :class:`FleetDriver` - N AutonomyDrivers as a ``World.add_driver`` callback. It never hands the
+  ground truth to a car: each car localizes from motion-capture poses (:mod:`minicity_sim.mocap`,
+  noise and dropouts, stamped with the world time as the sim node publishes them; the caller's
+  ``Mocap`` through :meth:`FleetDriver.on_mocap`, or its own) and sees other cars through stamped
+  reports of :func:`minicity_sim.perception.perceived_cars` at the sim node's perception rate and
+  range (config/sim.yaml). Lane detections come from the world's camera + detector or lane
+  observation model when supplied, else the HD-map lane-line stand-in
+  (:func:`minicity_autonomy.planner.map_lane_lines`, with the lane-offset hook); these sensor
+  models look at the true pose, as a camera does.
 
-Failure profiles come from ``failure_injection.profiles``; a profile's drawn parameters configure
-the planner (desired speed, traffic rules, collision avoidance), controller gains, noise and the
-lane-offset hook. Switching the mode at runtime (:meth:`AutonomyDriver.set_profile`) rebuilds them.
+Failure profiles come from ``failure_injection.profiles``; a profile's drawn parameters become an
+:class:`failure_injection.injection.ActiveFailure`, the object the nodes build from the
+``failure_status`` message. Switching the mode at runtime (:meth:`AutonomyDriver.set_profile`)
+reconfigures the car step.
 """
-import math
+from __future__ import annotations
+
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from minicity_autonomy.controller import Controller, ControllerParams, load_controller_params
-from minicity_autonomy.limits import Limits, load_limits
-from minicity_autonomy.mux import CommandMux, MuxParams, load_mux_params
-from minicity_autonomy.planner import Planner, PlannerParams, PlanOutput, load_planner_params, map_lane_lines
+from minicity_autonomy.car_step import AutonomyParams, CarOutput, CarStep, load_autonomy_params
+from minicity_autonomy.controller import ControllerParams
+from minicity_autonomy.limits import Limits
+from minicity_autonomy.mux import SAFETY_STOP, CommandMux, MuxParams, load_mux_params
+from minicity_autonomy.planner import PlannerParams, PlanOutput, map_lane_lines
+from minicity_common.params import ParameterError, load_params_yaml, require_finite
 
+
+@dataclass
+class PerceptionParams:
+    """The sim node's obstacle sensor (``perception:`` of minicity_sim's config/sim.yaml)."""
+
+    range_m: float = 3.0
+    fov_rad: float = 2.1
+    rate: float = 10.0
+
+    def validate(self, origin: str):
+        require_finite(origin, range_m=self.range_m, fov_rad=self.fov_rad, rate=self.rate)
+        if not (self.range_m > 0 and self.fov_rad > 0 and self.rate > 0):
+            raise ParameterError(f"{origin}: range_m, fov_rad and rate must be > 0")
+        self.range_m, self.fov_rad, self.rate = float(self.range_m), float(self.fov_rad), float(self.rate)
+
+    @classmethod
+    def from_yaml(cls, path=None) -> "PerceptionParams":
+        from minicity_sim.mocap import CONFIG_DIR as SIM_CONFIG_DIR
+
+        return load_params_yaml(cls, path if path is not None else SIM_CONFIG_DIR / "sim.yaml", "sim",
+                                section="perception")
 
 
 @dataclass
@@ -32,8 +65,9 @@ class DriverOutput:
     speed: float  # m/s
     source: str  # mux source selected ("autonomy", "safety", "watchdog", ...)
     plan: PlanOutput
-    controller_steering: float = 0.0  # rad, controller output before the failure wrapper
+    controller_steering: float = 0.0  # rad, the car step's raw command before the failure wrapper
     controller_speed: float = 0.0  # m/s
+    car: CarOutput = None
 
 
 def _load_profile(profile):
@@ -45,41 +79,55 @@ def _load_profile(profile):
 
 
 class AutonomyDriver:
-    """Planner + controller (+ failure injection) + mux for one car.
+    """The car step + noisy driver + mux of one car.
 
     Args:
         city_map: minicity_common.map.CityMap.
         profile: failure profile name/path/Profile (None: nominal library defaults, no draw).
         rng: numpy Generator; parameters, routes and noise are all drawn from it (seeded runs).
-        planner_params / controller_params / limits / mux_params: base parameters (default: the
-            package yaml files); profile draws override individual fields.
+        autonomy_params: the autonomy node's parameters (default: its yaml files); ``planner_params``
+            / ``controller_params`` / ``limits`` replace sections of it; ``mux_params``: the mux's
+            (default mux.yaml + limits). Profile draws override individual fields.
         route: optional scripted list of lane ids to start with.
-        lane_source: "map_lines" (SIL stand-in for the camera when no detection is passed to
-            :meth:`step`) or "none" (map only).
+        lane_source: "map_lines" (the FleetDriver's SIL stand-in for the camera when no detection
+            callable is given) or "none" (map only).
     """
 
     def __init__(self, city_map, profile=None, rng=None, planner_params: PlannerParams = None,
                  controller_params: ControllerParams = None, limits: Limits = None, mux_params: MuxParams = None,
-                 route=None, lane_source: str = "map_lines", parameters: dict = None):
+                 route=None, lane_source: str = "map_lines", parameters: dict = None,
+                 autonomy_params: AutonomyParams = None):
         if lane_source not in ("map_lines", "none"):
             raise ValueError(f"AutonomyDriver: lane_source must be 'map_lines' or 'none', got {lane_source!r}")
         self.map = city_map
         self.rng = rng if rng is not None else np.random.default_rng()
-        self.base_planner_params = planner_params or load_planner_params()
-        self.base_controller_params = controller_params or load_controller_params()
-        self.limits = limits or load_limits()
-        self.mux = CommandMux(mux_params or load_mux_params(), self.limits)
+        params = autonomy_params or load_autonomy_params()
+        sections = {k: v for k, v in (("planner", planner_params), ("controller", controller_params),
+                                      ("limits", limits)) if v is not None}
+        params = replace(params, **sections) if sections else params
+        self.limits = params.limits
+        mux_params = mux_params or load_mux_params()
+        self.mux = CommandMux(mux_params, limits or mux_params.limits)
         self.lane_source = lane_source
-        self._initial_route = route
+        self.car = CarStep(city_map, params, self.rng, route=route)
         self.set_profile(profile, parameters=parameters)
+
+    # the car step's parts, for scenarios and evaluations
+    @property
+    def planner(self):
+        return self.car.planner
+
+    @property
+    def controller(self):
+        return self.car.controller
+
+    @property
+    def reckless(self):
+        return self.car.reckless
 
     # ---- configuration ----------------------------------------------------------------------
     def set_profile(self, profile, parameters: dict = None):
-        """(Re)configure for a failure profile; draws its parameters unless ``parameters`` is given.
-
-        The drawn parameters become a :class:`failure_injection.injection.ActiveFailure`, the same
-        object the car's nodes build from the ``failure_status`` message.
-        """
+        """(Re)configure for a failure profile; draws its parameters unless ``parameters`` is given."""
         from failure_injection.injection import ActiveFailure
         from failure_injection.profiles import draw_parameters
 
@@ -93,18 +141,8 @@ class AutonomyDriver:
         self.parameters = drawn
         self.mode = self.profile.mode if self.profile is not None else "nominal"
         failure = ActiveFailure("", self.mode, self.profile.name if self.profile is not None else "", drawn)
-        planner_kw = {"collision_avoidance": failure.collision_avoidance,
-                      "ignore_traffic_rules": failure.ignore_traffic_rules}
-        if failure.desired_speed is not None:
-            planner_kw["desired_speed"] = float(failure.desired_speed)
-        old_route = getattr(getattr(self, "planner", None), "route", None)
-        self.planner = Planner(self.map, replace(self.base_planner_params, **planner_kw), self.rng,
-                               route=old_route or self._initial_route)
-        self.controller = Controller(replace(self.base_controller_params, **failure.controller_overrides()),
-                                     self.limits)
+        self.car.configure(failure)
         self.noise = failure.make_noisy_driver(self.rng)
-        self.reckless = failure.make_reckless_driver(self.rng, self.base_controller_params.wheelbase,
-                                                     self.limits.max_steering_angle)
         self.lane_offset = failure.lane_offset_m
 
     def status(self) -> dict:
@@ -117,97 +155,120 @@ class AutonomyDriver:
                 "profile": self.profile.name if self.profile is not None else "", "param_names": names,
                 "param_values": values}
 
-    # ---- one control tick --------------------------------------------------------------------
+    # ---- sensor model ------------------------------------------------------------------------
     def simulated_detection(self, pose) -> dict:
-        """HD-map lane lines in base_link as the camera would see them, with the lane-offset hook."""
+        """HD-map lane lines in base_link as the camera at ``pose`` (the true pose) would see them,
+        with the lane-offset hook, along the car's route."""
+        planner = self.car.planner
         x, y, yaw = (float(v) for v in pose[:3])
-        s, _ = self.planner._localize(x, y, yaw)
-        pts, st, box = self.planner._route_polyline()
+        s, _ = planner._localize(x, y, yaw)
+        pts, st, box = planner._route_polyline()
         # the window of the (increasing) route stations is contiguous: slice it
         a = int(np.searchsorted(st, s - 0.1, side="left"))     # first station >= s - 0.1
         b = int(np.searchsorted(st, s + 1.5, side="right"))    # first station > s + 1.5
         if b - a < 2:
             return {}
         return map_lane_lines(pts[a:b], (x, y, yaw), self.map.lane_width, self.lane_offset,
-                              skip_mask=box[a:b], normals=self.planner.route_normals().window(a, b))
+                              skip_mask=box[a:b], normals=planner.route_normals().window(a, b))
 
-    def step(self, t: float, pose, measured_speed: float = None, lane_detection=None, perceived_cars=(),
-             intersection_permission=None, pose_stamp: float = None) -> DriverOutput:
-        """Plan, control, inject the failure and arbitrate for time ``t`` (s); see Planner.plan."""
-        pose_ok = pose is not None and all(math.isfinite(float(v)) for v in pose[:3])
-        if lane_detection is None and self.lane_source == "map_lines" and pose_ok:
-            lane_detection = self.simulated_detection(pose)
-        plan = self.planner.plan(t, pose, lane_detection, perceived_cars, intersection_permission,
-                                 pose_stamp=pose_stamp, measured_speed=measured_speed)
-        if plan.path is None:
-            self.controller.speed_command(t, 0.0, measured_speed)
-            cmd_steer, cmd_speed = 0.0, 0.0
-        elif self.reckless is not None:
-            cmd_steer, cmd_speed = self.reckless.step(t, pose, plan.path)
-        else:
-            # while the mux holds the car for safety the set-point is zero too, so the speed PI does
-            # not wind up and lurch the car forward when the hold is released
-            desired = 0.0 if self.mux.stop_requested else plan.desired_speed
-            out = self.controller.step(t, pose, plan.path, desired, measured_speed)
-            cmd_steer, cmd_speed = out.steering_angle, out.speed
-        steer, speed = cmd_steer, cmd_speed
-        if self.noise is not None and plan.path is not None:
+    # ---- one control tick --------------------------------------------------------------------
+    def step(self, t: float, lane_detection=None, reserve=None, release=None) -> DriverOutput:
+        """The car step, the noisy driver and the mux at time ``t`` (s), in the nodes' order.
+
+        ``lane_detection``: a new detection (None: keep the last, as the node does); ``reserve``:
+        see :meth:`CarStep.step`; ``release(reservation_id)`` is called when the car frees its
+        reservation (the node publishes ``/intersection/release``)."""
+        if lane_detection is not None:
+            self.car.on_lanes(lane_detection)
+        out = self.car.step(t, reserve)
+        if out.release is not None and release is not None:
+            release(out.release)
+        steer, speed = out.steering_angle, out.speed
+        if self.noise is not None:
             steer, speed = self.noise.apply(t, steer, speed)
+        self.mux.request_stop(t, out.safety_stop, SAFETY_STOP)
         self.mux.update("autonomy", t, steer, speed)
         source, steer, speed = self.mux.select(t)
-        return DriverOutput(steer, speed, source, plan, cmd_steer, cmd_speed)
+        return DriverOutput(steer, speed, source, out.plan, out.steering_angle, out.speed, out)
 
 
 class FleetDriver:
     """Drives every car of a World: ``world.add_driver(FleetDriver(world, profiles, seed), period_s)``.
 
     ``profiles``: one profile (name/path/Profile/None) for all cars or a list, one per car.
-    ``detections``: optional callable ``(world, i) -> detection or None`` (camera + detector);
-    ``permissions``: optional callable ``(world, i, driver) -> True/False/None`` (intersection
-    manager); None -> all-way stop. Safety stops (intersection warnings) go through
-    ``driver.mux.request_stop``. ``outputs`` holds the last DriverOutput per car.
+    ``detections``: optional callable ``(world, i) -> detection or None`` (camera + detector).
+    ``reserve``: optional callable ``(i, t, request) -> (granted, id, valid_until) | None`` (the
+    intersection manager's service; None -> no manager, all-way stop); ``release``: optional
+    ``(i, t, reservation_id)``. ``mocap``: None = the fleet samples its own motion capture every
+    world step (mocap.yaml, seeded from ``seed``); "external" = the caller polls its Mocap and
+    passes each sample to :meth:`on_mocap`. ``outputs`` holds the last DriverOutput per car.
+
+    Building it registers a per-step sensing hook on the world (own mocap, perception reports);
+    register the fleet itself afterwards so the cars sense before they plan.
     """
 
-    def __init__(self, world, profiles=None, seed: int = 0, detections=None, permissions=None, **driver_kw):
+    def __init__(self, world, profiles=None, seed: int = 0, detections=None, reserve=None, release=None,
+                 mocap=None, perception: PerceptionParams = None, **driver_kw):
+        from minicity_sim.mocap import Mocap, MocapParams
+
         n = world.n
         if not isinstance(profiles, (list, tuple)):
             profiles = [profiles] * n
         if len(profiles) != n:
             raise ValueError(f"FleetDriver: {len(profiles)} profiles for {n} cars")
-        seeds = np.random.SeedSequence(seed).spawn(n)
+        if mocap not in (None, "external"):
+            raise ValueError(f"FleetDriver: mocap must be None (own) or 'external', got {mocap!r}")
+        seeds = np.random.SeedSequence(seed).spawn(n + 1)
         self.drivers = [AutonomyDriver(world.map, p, np.random.default_rng(s), **driver_kw)
-                        for p, s in zip(profiles, seeds)]
+                        for p, s in zip(profiles, seeds[:n])]
         self.detections = detections
-        self.permissions = permissions
+        self.reserve = reserve
+        self.release = release
         self.outputs = [None] * n
-        params = self.drivers[0].planner.params
-        self.sensor_range, self.sensor_fov = params.sensor_range, params.sensor_fov
+        self.perception = perception or PerceptionParams.from_yaml()
+        self._next_sense = world.t
+        self.mocap = Mocap(MocapParams.from_yaml(), n, np.random.default_rng(seeds[n])) if mocap is None else None
+        world.add_driver(self._sense)
 
+    # ---- what the cars' sensors deliver --------------------------------------------------------
+    def on_mocap(self, t: float, visible, body_poses):
+        """One motion-capture sample: every visible car gets its (noisy) body pose stamped ``t``."""
+        for j in np.flatnonzero(visible):
+            self.drivers[j].car.on_pose(t, *body_poses[j])
+
+    def _sense(self, world):
+        t = world.t
+        if self.mocap is not None:
+            sample = self.mocap.poll(t, world.poses)
+            if sample is not None:
+                self.on_mocap(t, sample[1], sample[2])
+        if t + 1e-9 >= self._next_sense:
+            from minicity_sim.perception import perceived_cars
+
+            self._next_sense += 1.0 / self.perception.rate
+            poses = world.poses
+            seen = (perceived_cars(poses, self.perception.range_m, self.perception.fov_rad) if world.n > 1
+                    else [np.zeros((0, 3))])
+            for drv, cars in zip(self.drivers, seen):
+                drv.car.on_perceived(t, cars)
+        return None
+
+    # ---- one control tick ----------------------------------------------------------------------
     def __call__(self, world):
-        from minicity_sim.perception import perceived_cars
-
-        state = world.state
-        # a lone car sees nobody: skip the all-pairs geometry (same empty [0,3] result)
-        seen = (perceived_cars(state[:, :3], self.sensor_range, self.sensor_fov) if world.n > 1
-                else [np.zeros((0, 3))])
+        t = world.t
+        truth = world.state
         steer = np.zeros(world.n)
         speed = np.zeros(world.n)
         for i, drv in enumerate(self.drivers):
-            det = self.detections(world, i) if self.detections is not None else None
-            perm = self.permissions(world, i, drv) if self.permissions is not None else None
-            out = drv.step(world.t, state[i, :3], float(state[i, 3]), det, seen[i], perm)
+            if self.detections is not None:
+                det = self.detections(world, i)
+            elif drv.lane_source == "map_lines":
+                det = drv.simulated_detection(truth[i, :3])
+            else:
+                det = None
+            reserve = (lambda request, i=i: self.reserve(i, t, request)) if self.reserve is not None else None
+            release = (lambda rid, i=i: self.release(i, t, rid)) if self.release is not None else None
+            out = drv.step(t, det, reserve, release)
             self.outputs[i] = out
             steer[i], speed[i] = out.steering_angle, out.speed
         return steer, speed
-
-
-def step_fleet(drivers, t: float, poses, speeds, perceived, detections=None, permissions=None) -> tuple:
-    """Batch step without a World: lists/arrays per car -> (steer[N], speed[N], outputs)."""
-    n = len(drivers)
-    steer, speed, outputs = np.zeros(n), np.zeros(n), []
-    for i, drv in enumerate(drivers):
-        out = drv.step(t, poses[i], speeds[i], None if detections is None else detections[i], perceived[i],
-                       None if permissions is None else permissions[i])
-        outputs.append(out)
-        steer[i], speed[i] = out.steering_angle, out.speed
-    return steer, speed, outputs

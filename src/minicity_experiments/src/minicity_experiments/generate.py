@@ -6,8 +6,10 @@ Each run is seeded from ``SeedSequence([seed, run index])`` only, so the bags ar
 seed whatever the worker count. A run composes:
 
 * :class:`minicity_sim.world.World` (vehicle dynamics, collisions, road departures) stepped at ``dt``;
-* :class:`minicity_experiments.driver.FleetDriver` at ``control_period_s`` (planner -> controller ->
-  noisy / reckless driver -> mux) with each car's failure profile drawn from its seeded rng;
+* :class:`minicity_experiments.driver.FleetDriver` at ``control_period_s`` (the car step: mocap
+  localization and stamped perception -> planner -> controller -> noisy / reckless driver -> mux)
+  with each car's failure profile drawn from its seeded rng; the cars localize from the same mocap
+  poses the bag records;
 * lane detections from :class:`minicity_experiments.lane_observation.LaneObservationModel` (measured
   detector errors on the map lines) or, with ``camera=True``, render + real detector per frame;
 * :class:`minicity_sim.mocap.Mocap` at 100 Hz (noise, dropouts).
@@ -208,7 +210,8 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
         lanes = CameraInTheLoop(city, n, np.random.default_rng(s_lanes), lane_params.camera_rate_hz)
     else:
         lanes = LaneObservationModel(lane_params, n, np.random.default_rng(s_lanes))
-    fleet = FleetDriver(world, list(spec.profiles), seed=int(s_fleet.generate_state(1)[0]), detections=lanes)
+    fleet = FleetDriver(world, list(spec.profiles), seed=int(s_fleet.generate_state(1)[0]), detections=lanes,
+                        mocap="external")      # the cars localize from the poses written to the bag
     lanes.bind(fleet)
 
     epoch = float(params.epoch_s)
@@ -253,7 +256,7 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
             for j in np.flatnonzero(pending_place & (t >= carried_until)):
                 x, y, yaw = _lane_pose_near(city, *w.poses[j])
                 w.place(int(j), x, y, yaw)
-                fleet.drivers[j].planner.route = []       # re-localize from the new pose
+                fleet.drivers[j].car.relocalize()          # carried elsewhere: localize from the new poses
                 pending_place[j] = False
                 last_xy[j] = (x, y)
             steer, speed = fleet(w)
@@ -291,7 +294,9 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
             sample = mocap.poll(t, world.poses)
             if sample is not None:
                 _, visible, noisy = sample     # stamped with the world time of the pose, as the sim node does
-                for j in np.flatnonzero(visible & (carried_until <= t)):
+                visible = visible & (carried_until <= t)
+                fleet.on_mocap(t, visible, noisy)
+                for j in np.flatnonzero(visible):
                     x, y, yaw = noisy[j]
                     bag.write_pose(pose_topics[j], epoch + t, x, y, yaw, frame_id)
                     cars[j]["pose_messages"] += 1
