@@ -71,9 +71,11 @@ def test_reindex_with_zero_messages_is_a_failure(real_bag):
     assert not real_bag.with_name("cut.bag.active.orig").exists()
 
 
-def test_reindex_of_a_directory_without_recordings_fails(tmp_path):
-    out = minicity("reindex", tmp_path)
-    assert out.returncode == 1 and "no .bag.active files" in out.stderr
+def test_reindex_of_a_directory_touches_only_bag_active_files(real_bag):
+    before = real_bag.read_bytes()
+    out = minicity("reindex", real_bag.parent)
+    assert out.returncode == 0 and "no .bag.active files" in out.stdout and "nothing recovered" in out.stdout
+    assert sorted(p.name for p in real_bag.parent.iterdir()) == ["good.bag"] and real_bag.read_bytes() == before
 
 
 # ------------------------------------------------------------------ dataset

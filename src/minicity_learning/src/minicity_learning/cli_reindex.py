@@ -68,9 +68,9 @@ def run(args) -> int:
     files = []
     for p in map(Path, args.paths):
         files += sorted(p.glob("*" + ACTIVE_SUFFIX)) if p.is_dir() else [p]
-    if not files:
-        print(f"minicity reindex: no {ACTIVE_SUFFIX} files found in {' '.join(args.paths)}", file=sys.stderr)
-        return 1
+    if not files:   # nothing crashed there: nothing to recover, and nothing claimed
+        print(f"minicity reindex: no {ACTIVE_SUFFIX} files found in {' '.join(args.paths)}; nothing recovered")
+        return 0
     failed = 0
     for f in files:
         try:
