@@ -203,6 +203,12 @@ def test_image_size_is_read_from_the_header():
             cv2.imwrite(str(d / f"a{ext}"), np.zeros((37, 53, 3), np.uint8))
             assert image_size_from_header(d / f"a{ext}") == (53, 37), ext
         assert image_size_from_header(_jpeg_declaring(d / "big.jpg", 10000, 9000)) == (10000, 9000)
+        (d / "loop.jpg").write_bytes(b"\xff\xd8\xff\xe0\x00\x00" + b"\0" * 64)   # zero-length segment
+        with pytest.raises(OSError, match="invalid length 0"):
+            image_size_from_header(d / "loop.jpg")
+        (d / "cut.png").write_bytes(b"\x89PNG\r\n\x1a\n\0\0")
+        with pytest.raises(OSError, match="IHDR"):
+            image_size_from_header(d / "cut.png")
 
 
 def test_detect_lanes_refuses_a_huge_image_from_its_header(tmp_path):

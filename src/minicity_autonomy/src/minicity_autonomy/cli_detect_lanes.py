@@ -60,6 +60,8 @@ def image_size_from_header(path: Path):
             if len(raw) < 2:
                 raise OSError("JPEG header cut short")
             length = struct.unpack(">H", raw)[0]
+            if length < 2:   # a segment length counts its own two bytes
+                raise OSError(f"JPEG segment 0x{code:02X} with invalid length {length}")
             if code in JPEG_SOF:
                 sof = f.read(5)
                 if len(sof) < 5:
