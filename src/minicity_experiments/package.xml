@@ -12,6 +12,7 @@
   <exec_depend>minicity_sim</exec_depend>
   <exec_depend>failure_injection</exec_depend>
   <exec_depend>minicity_autonomy</exec_depend>
+  <exec_depend>minicity_hardware</exec_depend>
   <exec_depend>intersection_manager</exec_depend>
   <exec_depend>minicity_learning</exec_depend>
   <exec_depend>roslaunch</exec_depend>

@@ -21,6 +21,7 @@ SUBCOMMANDS = {
     "evaluate": ("minicity_learning.cli_evaluate", "the paper's accuracy table on a dataset's test split"),
     "deploy-eval": ("minicity_experiments.cli_deploy_eval", "closed-loop SIL deployment table"),
     "safety-eval": ("minicity_experiments.cli_safety_eval", "collisions with warnings off vs on"),
+    "calibrate": ("minicity_experiments.cli_calibrate", "a real car's steering/speed calibration from mocap bags, camera intrinsics"),
 }
 
 
