@@ -281,12 +281,12 @@ def test_spoofed_failure_status_is_ignored_and_paths_refused(car):
 
 
 def test_real_car_launch_disables_failure_injection(ros, rospy_node):
-    proc = ros.launch("launch/car.launch", car="hwcar", sim="false")
+    proc = ros.launch("launch/car.launch", car="car1", sim="false")
     try:
-        rospy.wait_for_service("/hwcar/set_failure_mode", timeout=60)
-        status = TopicProbe("/hwcar/failure_status", FailureStatus)
+        rospy.wait_for_service("/car1/set_failure_mode", timeout=60)
+        status = TopicProbe("/car1/failure_status", FailureStatus)
         assert status.wait(1, timeout=20).mode == "nominal"
-        switch = rospy.ServiceProxy("/hwcar/set_failure_mode", SetFailureMode)
+        switch = rospy.ServiceProxy("/car1/set_failure_mode", SetFailureMode)
         reply = switch(mode="speeding", profile="speeding")
         assert not reply.success and "disabled" in reply.message
         time.sleep(1.0)
@@ -294,10 +294,10 @@ def test_real_car_launch_disables_failure_injection(ros, rospy_node):
     finally:
         ros.stop(proc)
     # explicitly allowed on a real car: shipped profiles by name only
-    proc = ros.launch("launch/car.launch", car="hwcar2", sim="false", allow_failure_injection="true")
+    proc = ros.launch("launch/car.launch", car="car1", sim="false", allow_failure_injection="true")
     try:
-        rospy.wait_for_service("/hwcar2/set_failure_mode", timeout=60)
-        switch = rospy.ServiceProxy("/hwcar2/set_failure_mode", SetFailureMode)
+        rospy.wait_for_service("/car1/set_failure_mode", timeout=60)
+        switch = rospy.ServiceProxy("/car1/set_failure_mode", SetFailureMode)
         assert switch(mode="speeding", profile="speeding").success
         assert not switch(mode="speeding", profile="/tmp/speeding.yaml").success
     finally:
