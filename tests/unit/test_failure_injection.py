@@ -175,3 +175,28 @@ def test_runtime_mode_switch_changes_ground_truth():
     assert drv.planner.params.desired_speed > 0.45 and drv.planner.params.ignore_traffic_rules
     assert not drv.planner.params.collision_avoidance
     assert len(st["param_names"]) == len(st["param_values"])
+
+
+def test_failure_manager_guard():
+    from failure_injection.injection import status_rejection
+    from failure_injection.manager import FailureManager, FailureManagerParams
+    from failure_injection.profiles import PROFILES_DIR
+    from minicity_common.params import ParameterError, params_from_dict
+
+    sim = FailureManager(FailureManagerParams(seed=1), "car1")
+    assert sim.start().mode == "nominal" and sim.active.vehicle_id == "car1"
+    assert sim.request("speeding", "speeding").desired_speed > 0.45
+    with pytest.raises(ValueError, match="never a path"):
+        sim.request("speeding", str(PROFILES_DIR / "speeding.yaml"))
+    with pytest.raises(ValueError, match="never a path"):
+        sim.request("speeding", "../../../tmp/x")
+    real = FailureManager(FailureManagerParams(allow_failure_injection=False), "car1")
+    assert real.start().mode == "nominal"
+    with pytest.raises(ValueError, match="disabled"):
+        real.request("speeding", "speeding")
+    with pytest.raises(ParameterError, match="/car1/failure_manager.*disabled"):
+        params_from_dict(FailureManagerParams, {"mode": "speeding", "allow_failure_injection": False},
+                         "/car1/failure_manager")
+    assert status_rejection("/car1/failure_manager", "/car1/failure_manager", True) == ""
+    assert "not by this car's" in status_rejection("/intruder", "/car1/failure_manager", True)
+    assert "disabled" in status_rejection("/car1/failure_manager", "/car1/failure_manager", False)
