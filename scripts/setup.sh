@@ -17,7 +17,13 @@ DEBIAN_ROS_PKGS=(ros-core python3-rospy python3-roslaunch python3-rostest python
   ros-std-msgs python3-std-msgs ros-std-srvs python3-std-srvs ros-geometry-msgs python3-geometry-msgs
   ros-sensor-msgs python3-sensor-msgs ros-nav-msgs python3-nav-msgs ros-visualization-msgs
   python3-visualization-msgs ros-rosgraph-msgs python3-rosgraph-msgs python3-rostopic python3-rosnode
-  python3-rosservice python3-rosmsg python3-venv g++ cmake)
+  python3-rosservice python3-rosmsg python3-venv g++ cmake
+  python3-serial ros-diagnostic-msgs python3-diagnostic-msgs python3-diagnostic-updater)
+# A car's computer also needs the camera calibration tool (system Python: Debian's cv_bridge is built for
+# numpy 1.x, the venv has numpy 2) and chrony for clock sync: MINICITY_CAR_TOOLS=1 make setup
+if [ "${MINICITY_CAR_TOOLS:-0}" = "1" ]; then
+  DEBIAN_ROS_PKGS+=(ros-camera-calibration python3-camera-calibration python3-cv-bridge chrony)
+fi
 if [ -n "$ROS_SETUP" ]; then
   log "ROS 1 from $ROS_SETUP"
 else
