@@ -261,3 +261,48 @@ def test_car_launch_on_the_real_car_starts_the_drivers_with_the_cars_calibration
     assert "/natnet_client" in out.stdout.split()
     out = subprocess.run(["roslaunch", "--nodes", str(root / "launch" / "car.launch")], capture_output=True, text=True)
     assert "/car1/vesc_driver" not in out.stdout.split()                    # sim:=true: no drivers
+
+
+def test_car_launch_sim_false_drives_the_emulated_vesc_from_the_joystick(ros, rospy_node, ros_procs, shared_dir,
+                                                                         tmp_path):
+    """The whole car on emulated hardware: camera (a 640x480 video) -> lane detector; Joy -> joy_teleop ->
+    command_mux -> hw_motor_topic -> vesc_driver -> serial packets; the deadman released -> brake."""
+    import cv2
+    from sensor_msgs.msg import Joy
+    src = cv2.VideoCapture(str(shared_dir / "external" / "lane_images" / "deeppicar" / "video01.avi"))
+    video = tmp_path / "drive640.avi"
+    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (640, 480))
+    while True:
+        ok, frame = src.read()
+        if not ok:
+            break
+        out.write(cv2.resize(frame, (640, 480)))
+    out.release()
+    emu = VescEmulator(tmp_path / "vesc")
+    emu.connect()
+    ros_procs.launch("launch/car.launch", car="car1", sim="false", joystick="true", camera_device=str(video),
+                     vesc_port=str(emu.link))
+    ros.wait_for_topic("/car1/vesc/sensors/core", timeout=90)
+    lines = TopicProbe("/car1/lane_lines", LaneLines)
+    lines.wait(5, timeout=60)                                   # camera driver -> lane detector, 640x480
+    joy = rospy.Publisher("/car1/joy", Joy, queue_size=1)
+    wait_until(lambda: joy.get_num_connections() > 0, 20, "joy_teleop to subscribe")
+    t0 = time.monotonic()
+    axes = [0.0, 0.5, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0]
+    end = t0 + 2.0
+    while time.monotonic() < end:
+        joy.publish(Joy(axes=axes, buttons=[0, 0, 0, 0, 1, 0, 0, 0]))
+        time.sleep(0.02)
+    rpm = {v for _, _, v in emu.commands(t0 + 1.0, vesc.COMM_SET_RPM)}
+    servo = {round(v, 3) for _, _, v in emu.commands(t0 + 1.0, vesc.COMM_SET_SERVO_POS)}
+    assert rpm == {round(0.4 * CAR1.speed_to_erpm_gain)}, rpm
+    assert servo == {round(CAR1.steering_angle_to_servo_gain * -0.21 + CAR1.steering_angle_to_servo_offset, 3)}
+    t1 = time.monotonic()
+    end = t1 + 1.0
+    while time.monotonic() < end:                               # deadman released
+        joy.publish(Joy(axes=axes, buttons=[0] * 8))
+        time.sleep(0.02)
+    assert {v for _, _, v in emu.commands(t1 + 0.5, vesc.COMM_SET_RPM)} <= {0.0}
+    joy.unregister()
+    lines.close()
+    emu.disconnect()
