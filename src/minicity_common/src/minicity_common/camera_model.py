@@ -14,7 +14,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
+
+from minicity_common.params import read_yaml_mapping
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config" / "camera"
 DEFAULT_INTRINSICS = CONFIG_DIR / "front_camera.yaml"        # the MiniCity car's default calibration
@@ -34,15 +35,13 @@ def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def load_calibration_yaml(path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"camera calibration {path}: file not found")
+    """The mapping of a calibration yaml; every error is a ValueError naming the file."""
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"camera calibration {path}: not valid yaml ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"camera calibration {path}: expected a mapping at top level")
+        data = read_yaml_mapping(path, "camera calibration")
+    except FileNotFoundError as exc:
+        raise ValueError(str(exc)) from None
+    if not data:
+        raise ValueError(f"camera calibration {path}: empty file")
     return data
 
 
