@@ -107,10 +107,7 @@ class CarStep:
         self.map = city_map
         self.params = params or load_autonomy_params()
         self.rng = rng if rng is not None else np.random.default_rng(self.params.seed)
-        loc = self.params.localization
-        self.localization = MocapLocalization(loc.body_offset_x, loc.speed_window,
-                                              self.params.planner.localization_timeout)
-        self.perceived = PerceivedCars()
+        self._reset_sensing()
         self.client = IntersectionClient(self.params.intersection)
         self.lanes = None
         self.plan = None
@@ -141,11 +138,14 @@ class CarStep:
 
     def relocalize(self):
         """Forget where the car was (it was carried elsewhere): poses, perception and route."""
+        self._reset_sensing()
+        self.planner.route = []
+
+    def _reset_sensing(self):
         loc = self.params.localization
         self.localization = MocapLocalization(loc.body_offset_x, loc.speed_window,
                                               self.params.planner.localization_timeout)
         self.perceived = PerceivedCars()
-        self.planner.route = []
 
     # ---- inputs -------------------------------------------------------------------------------
     def on_pose(self, stamp: float, x: float, y: float, yaw: float) -> bool:
