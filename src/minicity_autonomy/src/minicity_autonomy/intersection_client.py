@@ -107,7 +107,7 @@ class IntersectionClient:
     def _note(self, t, state, message):
         if state != self._logged_state:
             self._logged_state = state
-            self._log.append(f"{t:.2f} s: {message}")
+            self._log.append(message)
 
     def take_log(self) -> list:
         """Messages about heartbeat loss and recovery since the last call (for the node to log)."""
