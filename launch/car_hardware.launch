@@ -9,6 +9,7 @@
   <arg name="vesc_port" default="/dev/vesc" doc="VESC serial device (udev name)"/>
   <arg name="hw_camera_topic" default="camera/image_raw"/>
   <arg name="hw_motor_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0"/>
+  <arg name="command_source" default="/$(arg car)/command_mux" doc="the only publisher the VESC driver obeys; empty: any (calibration drives only)"/>
   <arg name="mocap" default="none" doc="none (mocap.launch runs once for the city) | natnet | vrpn: start the mocap client with this car"/>
 
   <group ns="$(arg car)">
@@ -27,6 +28,7 @@
       <param name="port" value="$(arg vesc_port)"/>
       <param name="base_frame" value="$(arg car)/base_link"/>
       <param name="odom_frame" value="$(arg car)/odom"/>
+      <param name="command_source" value="$(arg command_source)"/>
       <remap from="ackermann_cmd" to="$(arg hw_motor_topic)"/>
     </node>
   </group>

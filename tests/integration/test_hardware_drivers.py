@@ -303,6 +303,16 @@ def test_car_launch_sim_false_drives_the_emulated_vesc_from_the_joystick(ros, ro
         joy.publish(Joy(axes=axes, buttons=[0] * 8))
         time.sleep(0.02)
     assert {v for _, _, v in emu.commands(t1 + 0.5, vesc.COMM_SET_RPM)} <= {0.0}
+    # a command that bypasses the mux (another publisher on the driver's topic) is not obeyed
+    rogue = rospy.Publisher("/car1/vesc/high_level/ackermann_cmd_mux/input/nav_0", AckermannDriveStamped, queue_size=1)
+    wait_until(lambda: rogue.get_num_connections() > 0, 10, "the driver to subscribe the rogue publisher")
+    t2 = time.monotonic()
+    end = t2 + 1.0
+    while time.monotonic() < end:
+        rogue.publish(ackermann(rospy.Time.now(), 0.0, 1.5))
+        time.sleep(0.02)
+    assert {v for _, _, v in emu.commands(t2, vesc.COMM_SET_RPM)} <= {0.0}
+    rogue.unregister()
     joy.unregister()
     lines.close()
     emu.disconnect()

@@ -8,3 +8,4 @@ rate: 50.0                   # Hz, command and telemetry period (default 50; >= 
 reconnect_interval: 0.5      # s, between re-open attempts after a serial error (default 0.5)
 odom_frame: odom             # frame of the wheel odometry (default odom)
 base_frame: base_link        # child frame of the wheel odometry (default base_link)
+command_source: ""           # caller id whose commands are obeyed; car_hardware.launch: /<car>/command_mux; "" = any (default "")

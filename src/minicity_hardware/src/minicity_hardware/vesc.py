@@ -162,6 +162,7 @@ class VescParams:
     odom_frame: str = "odom"
     base_frame: str = "base_link"
     car: str = ""                               # car name the calibration belongs to (documentation, diagnostics)
+    command_source: str = ""                    # caller id whose commands are obeyed (the car's mux); "" = any
 
     def validate(self, origin: str) -> None:
         require_finite(origin, **{k: getattr(self, k) for k in (
