@@ -316,3 +316,60 @@ def test_car_launch_sim_false_drives_the_emulated_vesc_from_the_joystick(ros, ro
     joy.unregister()
     lines.close()
     emu.disconnect()
+
+
+def test_lane_detector_node_reads_the_encodings_cameras_publish(ros, rospy_node, ros_procs, shared_dir):
+    """One DeepPiCar frame as bgr8, rgb8, bgra8, mono16-free colour (bgr16), yuv422 and yuv422_yuy2 through
+    ROS finds the same lines; a depth image (32FC1) and an unknown encoding get an empty detection and
+    the node keeps serving."""
+    import cv2
+    import numpy as np
+    from minicity_common.images import cv2_to_imgmsg
+    frame = cv2.imread(str(sorted((shared_dir / "external" / "lane_images" / "deeppicar" / "frames_every10th")
+                                  .glob("*.png"))[5]))
+    assert frame is not None and frame.shape == (240, 320, 3)
+    ros_procs.launch("tests/launch/hardware_io.launch", ns="enctest", camera_device="none", lane_profile="deeppicar",
+                     camera_dir=str(TEST_DATA / "deeppicar_camera"))
+    pub = rospy.Publisher("/enctest/camera/image_raw", Image, queue_size=1)
+    lines = TopicProbe("/enctest/lane_lines", LaneLines)
+    wait_until(lambda: pub.get_num_connections() > 0, 60, "the lane detector to subscribe")
+
+    def uyvy(bgr, yuy2=False):
+        packed = cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_UYVY)          # H x W x 2: U Y V Y
+        if yuy2:
+            packed = packed.reshape(bgr.shape[0], -1, 4)[:, :, [1, 0, 3, 2]].reshape(bgr.shape[0], bgr.shape[1], 2)
+        return cv2_to_imgmsg(np.ascontiguousarray(packed), "yuv422_yuy2" if yuy2 else "yuv422")
+
+    frames = {
+        "bgr8": cv2_to_imgmsg(frame, "bgr8"),
+        "rgb8": cv2_to_imgmsg(np.ascontiguousarray(frame[:, :, ::-1]), "rgb8"),
+        "bgra8": cv2_to_imgmsg(cv2.cvtColor(frame, cv2.COLOR_BGR2BGRA), "bgra8"),
+        "bgr16": cv2_to_imgmsg(frame.astype(np.uint16) * 257, "bgr16"),
+        "yuv422": uyvy(frame),
+        "yuv422_yuy2": uyvy(frame, yuy2=True),
+    }
+    found = {}
+    for name, msg in frames.items():
+        n0 = lines.total
+        for _ in range(8):                                       # a few frames: the detector smooths in time
+            pub.publish(msg)
+            time.sleep(0.1)
+        wait_until(lambda: lines.total >= n0 + 6, 10, f"detections of the {name} frames")
+        found[name] = lines.msgs[-1]
+    reference = found["bgr8"]
+    assert len(reference.lines) >= 2 and reference.confidence > 0.4
+    for name, det in found.items():
+        assert len(det.lines) == len(reference.lines), name
+        for a, b in zip(sorted(det.lines, key=lambda ln: ln.x1), sorted(reference.lines, key=lambda ln: ln.x1)):
+            assert abs(a.x1 - b.x1) < 6 and abs(a.x2 - b.x2) < 6, (name, a, b)   # px; YUV 4:2:2 loses a little colour
+    for bad in (Image(height=240, width=320, encoding="32FC1", step=320 * 4, data=bytes(320 * 240 * 4)),
+                Image(height=240, width=320, encoding="jpeg", step=320, data=bytes(320 * 240))):
+        n0 = lines.total
+        pub.publish(bad)
+        wait_until(lambda: lines.total > n0, 10, f"the answer to a {bad.encoding} frame")
+        assert lines.msgs[-1].lines == [] and lines.msgs[-1].confidence == 0.0
+    n0 = lines.total
+    pub.publish(frames["bgr8"])
+    wait_until(lambda: lines.total > n0 and lines.msgs[-1].lines, 10, "the node to keep serving")
+    pub.unregister()
+    lines.close()

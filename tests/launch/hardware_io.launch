@@ -4,7 +4,7 @@
   <arg name="ns" default="hwtest"/>
   <arg name="car" default="car1"/>
   <arg name="vesc_port" default=""/>
-  <arg name="camera_device" default=""/>
+  <arg name="camera_device" default="" doc="empty: no camera, no lane detector; none: the lane detector alone"/>
   <arg name="camera_dir" default="$(find minicity_hardware)/config/cars/$(arg car)"/>
   <arg name="width" default="640"/>
   <arg name="height" default="480"/>
@@ -18,7 +18,7 @@
       <param name="port" value="$(arg vesc_port)"/>
     </node>
     <group unless="$(eval camera_device == '')">
-      <node pkg="minicity_hardware" type="camera_driver" name="camera_driver" output="screen">
+      <node unless="$(eval camera_device == 'none')" pkg="minicity_hardware" type="camera_driver" name="camera_driver" output="screen">
         <rosparam command="load" file="$(find minicity_hardware)/config/camera_driver.yaml"/>
         <param name="device" value="$(arg camera_device)"/>
         <param name="width" value="$(arg width)"/>

@@ -42,3 +42,26 @@ def test_parameters_checked_by_name():
         params_from_dict(CameraParams, {}, origin="/car1/camera_driver")
     with pytest.raises(ParameterError, match="pixel_format"):
         params_from_dict(CameraParams, {"pixel_format": "MJPEG", "intrinsics": "a", "extrinsics": "b"}, origin="/c")
+
+
+def test_a_source_that_disappears_is_reopened_when_it_is_back(shared_dir, tmp_path):
+    import shutil
+    video = tmp_path / "camera.avi"
+    shutil.copyfile(shared_dir / "external" / "lane_images" / "deeppicar" / "video01.avi", video)
+    src = CameraSource(CameraParams(device=str(video), width=320, height=240, fps=500.0, intrinsics="x",
+                                    extrinsics="y", loop_file=False, reconnect_interval=0.01))
+    frames = calls = 0
+    while "no frame" not in src.last_error and calls < 400:             # to the end of the "stream": lost
+        frames += src.grab() is not None
+        calls += 1
+    assert src.cap is None and 200 <= frames <= 222
+    video.rename(tmp_path / "unplugged.avi")
+    import time
+    for _ in range(5):
+        assert src.grab() is None
+        time.sleep(0.02)
+    assert "no such video file" in src.last_error and src.reconnects == 0
+    (tmp_path / "unplugged.avi").rename(video)
+    time.sleep(0.02)
+    got = [src.grab() for _ in range(5)]
+    assert any(g is not None for g in got) and src.reconnects == 1

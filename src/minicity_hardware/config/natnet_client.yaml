@@ -7,7 +7,7 @@ command_port: 1510             # Motive's command port, unicast NAT_CONNECT goes
 server_address: ""             # Motive PC address; unicast only, "" = do not send NAT_CONNECT (default "")
 local_address: 0.0.0.0         # interface address to listen on / join the group on (default 0.0.0.0)
 version: "3.1"                 # NatNet version Motive streams: 3.0, 3.1, 4.0 or 4.1 (default "3.1")
-rigid_bodies:                  # Motive streaming id -> rigid body name = car namespace (default 1: car1, 2: car2)
+rigid_bodies:                  # Motive streaming id (quoted: rosparam keys are strings) -> rigid body name = car namespace (default "1": car1, "2": car2)
   "1": car1
   "2": car2
 up_axis: "y"                   # y = Motive default, converted to z-up REP-103 | z = Motive streams z-up (default y)
