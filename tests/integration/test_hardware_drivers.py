@@ -231,8 +231,15 @@ def test_joy_reader_finds_the_joystick_by_name(ros, rospy_node, ros_procs, tmp_p
     joy = TopicProbe("/joytest/joy", Joy)
     ros_procs.rosrun("failure_injection", "joy_reader", "__ns:=/joytest", "_device:=Logitech Gamepad F710",
                      f"_sysfs_dir:={sys_dir}", f"_input_dir:={dev_dir}")
+    diags = TopicProbe("/diagnostics", DiagnosticArray)
     wait_until(lambda: joy.total and joy.msgs[-1].buttons[4] == 1, 30.0, "Joy from the pad found by name")
     assert joy.msgs[-1].axes[1] == 1.0
+    wait_until(lambda: diagnostics_of(diags, "joystick") is not None, 5.0, "joystick diagnostics")
+    status = diagnostics_of(diags, "joystick")
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.OK and values["device"] == str(dev_dir / "js0")
+    assert float(values["event rate Hz"]) > 5
+    diags.close()
     stop.set()
     joy.close()
 
