@@ -23,7 +23,6 @@ import json
 import math
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -35,22 +34,6 @@ END_S = 34.0
 THREAT_M = 3.0
 FRONT_M = 0.35     # rear axle to front bumper
 LENGTH_M = 0.5
-
-
-def node_pid(launch_proc, name):
-    todo = [launch_proc.pid]
-    while todo:
-        pid = todo.pop()
-        out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
-        for child in map(int, out):
-            try:
-                cmd = Path(f"/proc/{child}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if f"__name:={name}" in cmd:
-                return child
-            todo.append(child)
-    raise RuntimeError(f"no process of node {name} under roslaunch {launch_proc.pid}")
 
 
 def restart_master(session, after_s=2.0):
@@ -132,7 +115,7 @@ def run(session, args):
                 session.crash(session.master)        # roscore and its rosmaster, as a power loss would
                 threading.Thread(target=restart_master, args=(session,), daemon=True).start()
             else:
-                os.kill(node_pid(launch, args.fault), signal.SIGKILL)
+                os.kill(session.node_pid(launch, args.fault), signal.SIGKILL)
         f_s = min(f_s0 + 0.5 * rel, f_park)
         fx, fy, fyaw = along(f_lane, f_s)
         front = n_s + FRONT_M

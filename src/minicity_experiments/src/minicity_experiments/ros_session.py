@@ -137,6 +137,22 @@ class RosSession:
         if proc in self.procs:
             self.procs.remove(proc)
 
+    def node_pid(self, launch_proc: subprocess.Popen, node_name: str) -> int:
+        """PID of the process of node ``node_name`` (its ``__name:=``) that a roslaunch started."""
+        todo = [launch_proc.pid]
+        while todo:
+            pid = todo.pop()
+            out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+            for child in map(int, out.stdout.split()):
+                try:
+                    cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+                except OSError:
+                    continue
+                if f"__name:={node_name}".encode() in cmd:
+                    return child
+                todo.append(child)
+        raise RuntimeError(f"no process of node {node_name} under {launch_proc.args}")
+
     def crash(self, proc: subprocess.Popen) -> None:
         """SIGKILL a process and every process it started (roslaunch puts each node in a session of
         its own, so the process group alone is not enough), as a crash or power loss would."""
