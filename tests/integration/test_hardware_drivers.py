@@ -58,11 +58,14 @@ def test_vesc_driver_commands_brakes_and_recovers(ros, rospy_node, ros_procs, tm
     wait_until(lambda: cmd.get_num_connections() > 0, 10, "the driver to subscribe")
 
     def drive(speed, steer, seconds):
+        """Commands at 50 Hz for ``seconds``; returns the monotonic time of the last publish."""
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        while True:
             cmd.publish(ackermann(rospy.Time.now(), steer, speed))
+            sent = time.monotonic()
+            if sent >= end:
+                return sent
             time.sleep(0.02)
-        return time.monotonic()
 
     # known commands -> ERPM = gain * v + offset, servo = gain * angle + offset (car1's calibration)
     t0 = time.monotonic()
