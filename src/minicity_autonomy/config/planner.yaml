@@ -26,9 +26,16 @@ stop_line_margin: 0.45       # m, the pose (rear axle) stops this far before the
 stop_tolerance: 0.06         # m, within this of the stop point counts as stopped at the line
 stop_dwell: 1.0              # s, all-way-stop: wait at least this long at the line
 stop_dwell_jitter: 0.5       # s, extra random wait U[0, jitter] (breaks ties between cars)
-stop_max_wait: 6.0           # s, after this the yield-to-the-right rule is dropped (deadlock breaker)
+stop_max_wait: 6.0           # s, all-way stop deadlock breaker: this long after the box was last busy the car earliest in the map's arm order goes; after twice this (+ a random patience up to this) a car at its line that does not go no longer holds others
+at_line_distance: 0.25       # m, all-way stop: a perceived car whose rear axle is within this of its stop point (or past it) is at its stop line
+standing_speed: 0.05         # m/s, all-way stop: a car at its line whose least-squares speed along its lane over standing_time is below this stands (nominal cars never drive slower than min_speed 0.1)
+standing_time: 0.8           # s, all-way stop: window of that speed fit (a car 2 m to the side, seen through a heading with 5 mrad noise, jitters by ~1 cm: ~0.01 m/s over 0.8 s)
+tie_tolerance: 0.4           # s, all-way stop: cars that stopped within this of each other are tied (right-hand rule)
+timing_uncertainty: 0.5      # s, all-way stop: how far two cars' estimates of who stopped first may differ (each sees itself at once and the other through its sensor: both perception delays, two planning periods); a car on our right keeps its tie this much longer
+car_front_reach: 0.42        # m, rear axle to front bumper of a perceived car (its body for the box-occupied check)
+track_timeout: 0.5           # s, all-way stop: a car at a stop line not perceived for this long is forgotten
 # other cars (perceived by the car's own sensors, relative positions in base_link)
-sensor_range: 2.5            # m, perceived cars farther away are ignored
+sensor_range: 3.5            # m, perceived cars farther away are ignored (the all-way stop needs the other stop lines and the whole box in range: 3.1 m to the opposite stop point on minicity)
 sensor_fov: 2.1              # rad, full field of view centred on the heading
 car_length: 0.5             # m, bumper-to-bumper length used for gaps
 corridor_half_width: 0.25    # m, a car within this lateral distance of our path is "ahead"

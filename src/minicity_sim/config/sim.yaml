@@ -7,7 +7,7 @@ spawn: []                # optional [lane_id, s in m] per car; [] = seeded sprea
 dt: 0.01                 # s, world step (default 0.01 = 100 Hz; a multiple of vehicle integration_dt)
 real_time_factor: 1.0    # sim s per wall s on sim time (default 1.0; 0 = as fast as possible)
 perception:              # the lidar stand-in: other cars a car's own sensors see
-  range_m: 3.0           # m, sensing range (default 3.0)
+  range_m: 3.5           # m, sensing range (default 3.0; 3.5 covers the box and the other stop lines from a stop line, which the all-way stop needs)
   fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)
   rate: 10.0             # Hz, publication rate of perceived_cars (default 10)
 duration: 0.0            # s of sim time after which the simulator exits (default 0 = run forever)

@@ -9,9 +9,9 @@
   car's pose (simulated GPS from mocap); a stale or missing pose makes the planner stop.
 * **Speed** - ``desired_speed`` (0.3 m/s nominal), capped by the lane speed limit, slower in tight
   turns (v = sqrt(a_lat / curvature)), stopping at the stop line unless the intersection admits the
-  car (without an intersection manager: all-way stop - stop, wait, go when the box is clear as
-  perceived by the car's own sensors, yielding to the right), and keeping distance to a perceived
-  car ahead. ``ignore_traffic_rules`` and ``collision_avoidance`` are switched by failure injection.
+  car (without an intersection manager: all-way stop - one car in the box at a time, first to stop
+  goes first, ties to the car on the right, all judged from the car's own sensors: see
+  :meth:`Planner._all_way_stop`), and keeping distance to a perceived car ahead. ``ignore_traffic_rules`` and ``collision_avoidance`` are switched by failure injection.
 
 Perceived cars are relative positions ``(x, y[, yaw])`` in base_link, as the car's own sensors
 would report them; the planner never looks at other cars' global state.
@@ -67,7 +67,14 @@ class PlannerParams:
     stop_dwell: float = 1.0
     stop_dwell_jitter: float = 0.5
     stop_max_wait: float = 6.0
-    sensor_range: float = 2.5
+    at_line_distance: float = 0.25
+    standing_speed: float = 0.05
+    standing_time: float = 0.8
+    tie_tolerance: float = 0.4
+    timing_uncertainty: float = 0.5
+    car_front_reach: float = 0.42
+    track_timeout: float = 0.5
+    sensor_range: float = 3.5
     sensor_fov: float = 2.1
     car_length: float = 0.5
     corridor_half_width: float = 0.25
@@ -381,6 +388,10 @@ class Planner:
         self._route_normals = None
         self._loc_key = self._loc_route = self._loc_result = None
         self._approach = None  # state of the current stop-line approach
+        self._stop_tracks = {}  # all-way stop: other approach lane -> track of the car perceived at its stop line
+        self._own_track = None  # all-way stop: this car's own standing track (same rule as for the others)
+        self._approach_rank = {a.lane_id: k for it in city_map.intersections.values()
+                               for k, a in enumerate(sorted(it.approaches, key=lambda a: it.arms[a.arm] % (2 * math.pi)))}
         self._approach_of_lane = {a.lane_id: (iid, a) for iid, it in city_map.intersections.items()
                                   for a in it.approaches}
 
@@ -506,8 +517,10 @@ class Planner:
     def _perceived_in_view(self, perceived_cars) -> np.ndarray:
         if perceived_cars is None or len(perceived_cars) == 0:
             return np.zeros((0, 2))
-        cars = np.atleast_2d(np.asarray(perceived_cars, dtype=float))[:, :2]
-        cars = cars[np.all(np.isfinite(cars), axis=1)]
+        given = np.atleast_2d(np.asarray(perceived_cars, dtype=float))
+        cars = np.full((len(given), 3), np.nan)   # x, y, yaw (NaN: the sensor gave no heading)
+        cars[:, :min(given.shape[1], 3)] = given[:, :3]
+        cars = cars[np.all(np.isfinite(cars[:, :2]), axis=1)]
         rng = np.hypot(cars[:, 0], cars[:, 1])
         bearing = np.abs(np.arctan2(cars[:, 1], cars[:, 0]))
         return cars[(rng <= self.params.sensor_range) & (bearing <= self.params.sensor_fov / 2)]
@@ -526,29 +539,143 @@ class Planner:
         # stop within the gap, never closer than min_gap; time gap softens the approach
         return max(0.0, min(self._stop_speed(gap - p.min_gap), (gap - p.min_gap) / max(p.time_gap, 1e-3)))
 
-    def _box_and_right_of_way(self, iid: str, approach_lane: str, pose, cars_bl) -> str:
-        """'' if the car may enter intersection ``iid`` now, else BOX_OCCUPIED or YIELD."""
-        if len(cars_bl) == 0:
-            return ""
-        cars_w = to_world(cars_bl, pose)
-        for x, y in cars_w:
-            if self.map.in_intersection(x, y) == iid:
-                return BOX_OCCUPIED
-        if self._approach is not None and self._approach.get("waited", 0.0) > self.params.stop_max_wait:
-            return ""
-        my_heading = float(self.map.lanes[approach_lane].headings[-1])
-        for x, y in cars_w:
+    # ---- all-way stop (no intersection manager) -----------------------------------------------
+    def _update_track(self, track, t: float, to_stop: float) -> dict:
+        """Track of one car at its stop line from its distance to its stop point along its lane (m;
+        along the lane, so the lateral jitter of a far car seen through a noisy heading does not
+        count). It stands while the least-squares speed over the last ``standing_time`` is below
+        ``standing_speed`` (a fresh track does not stand yet); ``since`` is when it first stood there
+        (kept while it stays at the line, so sensor noise cannot make it lose its turn),
+        ``moving_time`` how long it has not stood there in all."""
+        p = self.params
+        if track is None:
+            track = {"samples": [], "first_t": t, "last_t": t, "standing": False, "since": None, "moving_time": 0.0}
+        if not track["standing"]:
+            track["moving_time"] += t - track["last_t"]
+        track["last_t"] = t
+        samples = track["samples"]
+        samples.append((t, float(to_stop)))
+        while samples[0][0] < t - p.standing_time - 1e-9:
+            samples.pop(0)
+        standing = False
+        if t - track["first_t"] >= p.standing_time - 1e-9 and len(samples) >= 3:
+            ts = np.array([q[0] for q in samples])
+            xs = np.array([q[1] for q in samples])
+            ts -= ts.mean()
+            spread = float(ts @ ts)
+            standing = spread > 0 and abs(float(ts @ (xs - xs.mean())) / spread) < p.standing_speed
+        if standing and track["since"] is None:
+            track["since"] = t
+        track["standing"] = standing
+        return track
+
+    def _track_stop_lines(self, t: float, iid: str, approach_lane: str, to_stop_point: float, pose, cars_bl):
+        """Update the tracks of the cars perceived at the other stop lines of ``iid`` (the front car
+        of each approach, rear axle within ``at_line_distance`` of its stop point or past it) and
+        this car's own track."""
+        p = self.params
+        at_line = {}
+        for x, y, _ in self._cars_world(cars_bl, pose):
             zone = self.map.entrance_zone_of(x, y)
             if zone is None or zone[0] != iid or zone[1] == approach_lane:
                 continue
-            other = self.map.lanes[zone[1]]
-            s_other, _ = self.map.frenet(zone[1], x, y)
-            if other.length - s_other > self.params.stop_line_margin + 0.4:
-                continue  # not (yet) waiting at its stop line
-            rel = (float(other.headings[-1]) - my_heading + math.pi) % (2 * math.pi) - math.pi
-            if abs(rel - math.pi / 2) < math.pi / 4:  # travelling leftwards across us: it is on our right
-                return YIELD
-        return ""
+            lane = self.map.lanes[zone[1]]
+            to_stop = lane.length - self.map.frenet(zone[1], x, y)[0] - p.stop_line_margin
+            if to_stop <= p.at_line_distance and (zone[1] not in at_line or to_stop < at_line[zone[1]][1]):
+                at_line[zone[1]] = ((x, y), to_stop)
+        for lane_id, (_, to_stop) in at_line.items():
+            self._stop_tracks[lane_id] = self._update_track(self._stop_tracks.get(lane_id), t, to_stop)
+        for lane_id in [k for k, tr in self._stop_tracks.items()
+                        if k not in at_line and t - tr["last_t"] > p.track_timeout]:
+            del self._stop_tracks[lane_id]
+        if to_stop_point <= p.at_line_distance:
+            self._own_track = self._update_track(self._own_track, t, to_stop_point)
+
+    def _cars_world(self, cars_bl, pose) -> np.ndarray:
+        """[M,3] world x, y, yaw of perceived cars; a car reported without a heading gets the
+        heading of the map lane it is on."""
+        if len(cars_bl) == 0:
+            return np.zeros((0, 3))
+        out = np.empty((len(cars_bl), 3))
+        out[:, :2] = to_world(cars_bl, pose)
+        out[:, 2] = np.asarray(cars_bl, dtype=float)[:, 2] + float(pose[2])
+        for k in np.flatnonzero(~np.isfinite(out[:, 2])):
+            lane_id, s, _ = self.map.nearest_lane(out[k, 0], out[k, 1])
+            out[k, 2] = self.map.pose_at(lane_id, s)[2]
+        return out
+
+    def _body_in_box(self, iid: str, x: float, y: float, yaw: float) -> bool:
+        """Does a car at rear-axle pose (x, y, yaw) reach into the box of ``iid`` (a car standing
+        up to ``stop_tolerance`` past its stop point does not)?"""
+        reach = max(self.params.car_front_reach - self.params.stop_tolerance, 0.0)
+        for u in (0.0, 0.5 * reach, reach):
+            if self.map.in_intersection(x + u * math.cos(yaw), y + u * math.sin(yaw)) == iid:
+                return True
+        return False
+
+    def _yields_in_tie(self, approach_lane: str, other_lane: str) -> bool:
+        """Right-hand rule between two approaches: True if a car on ``other_lane`` goes first in a
+        tie (it comes from our right; between opposite approaches the one earlier in the map's
+        counter-clockwise arm order goes first, so that the relation is the same from both sides)."""
+        mine = float(self.map.lanes[approach_lane].headings[-1])
+        rel = (float(self.map.lanes[other_lane].headings[-1]) - mine + math.pi) % (2 * math.pi) - math.pi
+        if math.pi / 4 <= rel <= 3 * math.pi / 4:   # it travels leftwards across our path: on our right
+            return True
+        if -3 * math.pi / 4 <= rel <= -math.pi / 4:
+            return False
+        return self._approach_rank[other_lane] < self._approach_rank[approach_lane]
+
+    def _all_way_stop(self, t: float, iid: str, approach_lane: str, pose, cars_bl) -> str:
+        """'' if this car, standing at its stop line with its dwell done, may enter ``iid`` now,
+        else BOX_OCCUPIED or YIELD (the rule is described in docs/architecture.md).
+
+        1. The box is occupied while a perceived car's body is in it, or a car perceived at another
+           stop line is moving (arriving or entering; for at most ``stop_max_wait`` in all, so a car
+           that never stands still there does not block for ever).
+        2. First to stop goes first: a car standing at another stop line goes first if it stood more
+           than ``tie_tolerance`` before us; within the tie it goes first if it is on our right
+           (``_yields_in_tie``), and a car on our right keeps that up to ``tie_tolerance +
+           timing_uncertainty`` after us, so two cars whose estimates of who stopped first differ by
+           less than ``timing_uncertainty`` never both go (at worst both wait: rule 3).
+        3. Deadlock breaker, counted from when the box was last busy (or our dwell ended): after
+           ``stop_max_wait`` the car earliest in the map's arm order among those standing goes; after
+           ``2 stop_max_wait`` plus a random patience of up to ``stop_max_wait`` a car standing at its
+           line that does not take its turn no longer holds us.
+        """
+        p = self.params
+        state = self._approach
+        for x, y, yaw in self._cars_world(cars_bl, pose):
+            if self._body_in_box(iid, x, y, yaw):
+                state["busy_t"] = t
+                return BOX_OCCUPIED
+        for tr in self._stop_tracks.values():
+            if not tr["standing"] and tr["moving_time"] <= p.stop_max_wait:
+                state["busy_t"] = t
+                return BOX_OCCUPIED
+        own = self._own_track
+        mine = own["since"] if own is not None and own["since"] is not None else t
+        standing = {lane_id: tr["since"] for lane_id, tr in self._stop_tracks.items()
+                    if tr["since"] is not None and tr["standing"]}
+        first = []
+        for lane_id, since in standing.items():
+            later = since - mine     # s that car stopped after us (< 0: before us)
+            if self._yields_in_tie(approach_lane, lane_id):
+                if later <= p.tie_tolerance + p.timing_uncertainty:
+                    first.append(lane_id)
+            elif later < -p.tie_tolerance:
+                first.append(lane_id)
+        if not first:
+            state["admitted_by"] = "rule"
+            return ""
+        idle = t - max(state.get("busy_t", -math.inf), state["arrived"] + state["dwell"])
+        rank = self._approach_rank
+        if idle >= p.stop_max_wait and all(rank[approach_lane] < rank[k] for k in standing):
+            state["admitted_by"] = "arm_order"
+            return ""
+        if idle >= 2 * p.stop_max_wait + state["patience"]:
+            state["admitted_by"] = "patience"
+            return ""
+        return YIELD
 
     # ---- main entry --------------------------------------------------------------------------
     def plan(self, t: float, pose, lane_detection=None, perceived_cars=(), intersection_permission=None,
@@ -644,7 +771,9 @@ class Planner:
             return ""
         if self._approach is None or self._approach["lane"] != approach_lane:
             self._approach = {"lane": approach_lane, "arrived": None, "committed": False, "waited": 0.0,
-                              "dwell": p.stop_dwell + float(self.rng.uniform(0.0, p.stop_dwell_jitter))}
+                              "dwell": p.stop_dwell + float(self.rng.uniform(0.0, p.stop_dwell_jitter)),
+                              "patience": float(self.rng.uniform(0.0, p.stop_max_wait))}
+            self._stop_tracks, self._own_track = {}, None
         state = self._approach
         if state["committed"]:
             return ""
@@ -658,7 +787,9 @@ class Planner:
             return ""
         if permission is False:
             return WAITING_PERMISSION
-        # all-way stop: come to a stop, wait the dwell, then go when the box is clear
+        # all-way stop: come to a stop, wait the dwell, then go when the rule admits us
+        if to_stop_point <= max(p.sensor_range, p.stop_tolerance):
+            self._track_stop_lines(t, iid, approach_lane, to_stop_point, pose, cars_bl)
         if to_stop_point > p.stop_tolerance:
             return STOP_LINE
         if state["arrived"] is None:
@@ -666,7 +797,7 @@ class Planner:
         state["waited"] = t - state["arrived"]
         if state["waited"] < state["dwell"]:
             return STOP_LINE
-        blocked = self._box_and_right_of_way(iid, approach_lane, pose, cars_bl)
+        blocked = self._all_way_stop(t, iid, approach_lane, pose, cars_bl)
         if blocked:
             return blocked
         state["committed"] = True
