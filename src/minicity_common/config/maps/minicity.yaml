@@ -4,7 +4,8 @@
 # to the intersection. Units: metres, degrees for authored angles (converted to rad on load),
 # m/s for speeds. Frame: world (x east, y north).
 #
-# Format (read by minicity_common.map.load_map):
+# Format (read by minicity_common.map.load_map; roundabouts, intersection control and signal plans
+# are documented in city.yaml):
 #   name              map name
 #   lane_width        m, width of one lane (default none, required); roads are 2 lanes wide
 #   sample_step       m, lane centre-line sampling step (default 0.02)

@@ -1,10 +1,14 @@
-"""HD map of the MiniCity: roads, lanes, markings, intersections and the route graph.
+"""HD map of the MiniCity: roads, lanes, markings, intersections, roundabouts and the route graph.
 
 The map is data (``config/maps/<name>.yaml``): roads are centre lines built from straight and arc
-segments that start and end at intersection arms (or at explicit poses), each with up to one lane
-per direction (right-hand traffic). The loader derives everything else: sampled lane centre lines,
-turn paths through each intersection box, painted markings, stop lines, entrance zones and the
-successor graph. All coordinates are in the ``world`` frame, metres and radians (REP-103).
+segments that start and end at intersection or roundabout arms (or at explicit poses), each with up
+to one lane per direction (right-hand traffic). The loader derives everything else: sampled lane
+centre lines, turn paths through each intersection box, the circulating lanes, entries and exits of
+each roundabout, painted markings, stop and yield lines, entrance zones and the successor graph.
+An intersection also carries its control mode (``reservation`` or ``signal``) and, when it has one,
+its fixed-time signal plan (:class:`SignalPlan`; the controller is
+``intersection_manager.signal_plan``). All coordinates are in the ``world`` frame, metres and
+radians (REP-103); times in seconds.
 """
 from __future__ import annotations
 
@@ -20,6 +24,9 @@ from minicity_common.params import read_yaml_mapping
 
 MAPS_DIR = Path(__file__).resolve().parents[2] / "config" / "maps"
 TURNS = ("left", "straight", "right")
+CONTROL_MODES = ("reservation", "signal")
+# lane kinds whose strips are paved road (turn paths lie inside an intersection box instead)
+PAVED_LANE_KINDS = ("road", "ring", "entry", "exit")
 
 
 def default_map_path(name: str = "minicity") -> Path:
@@ -39,11 +46,12 @@ class Lane:
     width: float                      # m
     successors: list = field(default_factory=list)
     predecessors: list = field(default_factory=list)
-    kind: str = "road"                # "road" | "turn"
+    kind: str = "road"                # "road" | "turn" | roundabout "ring" | "entry" | "exit"
     turn: str | None = None           # "left" | "straight" | "right" for turn lanes
     intersection_id: str | None = None
     speed_limit: float = 0.3          # m/s
     road_id: str | None = None
+    roundabout_id: str | None = None  # for ring, entry and exit lanes
 
     @property
     def length(self) -> float:
@@ -69,6 +77,69 @@ class Approach:
 
 
 @dataclass
+class SignalPhase:
+    """One phase of a fixed-time plan: its approaches (arm names) get green, then yellow, then
+    every approach of the intersection is red for all_red_s before the next phase."""
+
+    approaches: tuple                 # arm names
+    green_s: float
+    yellow_s: float
+    all_red_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.green_s + self.yellow_s + self.all_red_s
+
+
+@dataclass
+class SignalPlan:
+    """Fixed-time phase plan of one signalized intersection; phases run in order, cyclically.
+
+    Phase 0 turns green at t = offset_s (mod the cycle), t on the clock the controller runs on.
+    """
+
+    phases: list                      # [SignalPhase]
+    offset_s: float = 0.0
+    source: str = ""                  # where it was read from, for error messages
+
+    @property
+    def cycle_s(self) -> float:
+        return float(sum(p.duration_s for p in self.phases))
+
+    def check(self, approach_arms) -> None:
+        """Raise ValueError unless every approach arm is in exactly one phase and durations are
+        finite with green, yellow > 0 and all_red >= 0 (conflict checks: intersection_manager)."""
+        where = self.source or "signal plan"
+        if not self.phases:
+            raise ValueError(f"{where}: no phases")
+        if not math.isfinite(self.offset_s):
+            raise ValueError(f"{where}: offset {self.offset_s!r} s must be finite")
+        seen = {}
+        for k, ph in enumerate(self.phases):
+            for name, val, lowest in (("green", ph.green_s, 0.0), ("yellow", ph.yellow_s, 0.0),
+                                      ("all_red", ph.all_red_s, None)):
+                if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
+                        or (val <= 0 if lowest is not None else val < 0):
+                    bound = "> 0" if lowest is not None else ">= 0"
+                    raise ValueError(f"{where}: phase {k}: {name} must be a finite number {bound} s, "
+                                     f"got {val!r}")
+            if not ph.approaches:
+                raise ValueError(f"{where}: phase {k} has no approaches")
+            for arm in ph.approaches:
+                if arm in seen:
+                    raise ValueError(f"{where}: approach {arm!r} is in phase {seen[arm]} and phase {k}; "
+                                     f"each approach belongs to exactly one phase")
+                seen[arm] = k
+        unknown = sorted(set(seen) - set(approach_arms))
+        if unknown:
+            raise ValueError(f"{where}: {unknown} are not approaches of the intersection "
+                             f"(its approaches: {sorted(approach_arms)})")
+        missing = sorted(set(approach_arms) - set(seen))
+        if missing:
+            raise ValueError(f"{where}: approaches {missing} are in no phase")
+
+
+@dataclass
 class Intersection:
     id: str
     center: np.ndarray                # [2]
@@ -77,12 +148,71 @@ class Intersection:
     entrance_length: float
     arms: dict                        # arm name -> outward heading, rad
     approaches: list = field(default_factory=list)
+    control: str = "reservation"      # "reservation" | "signal"
+    signal_plan: SignalPlan | None = None
 
     def approach(self, lane_id: str) -> Approach:
         for a in self.approaches:
             if a.lane_id == lane_id:
                 return a
         raise KeyError(f"intersection {self.id!r} has no approach lane {lane_id!r}")
+
+    def approach_of_arm(self, arm: str) -> Approach:
+        for a in self.approaches:
+            if a.arm == arm:
+                return a
+        raise KeyError(f"intersection {self.id!r} has no approach from arm {arm!r}")
+
+    @property
+    def signalized(self) -> bool:
+        return self.signal_plan is not None
+
+
+@dataclass
+class RoundaboutEntry:
+    """Where a road lane enters a roundabout: it yields at the yield line to circulating traffic."""
+
+    arm: str
+    lane_id: str                      # road lane that ends at the yield line
+    yield_line: np.ndarray            # [2,2] world m, across the lane
+    entrance_zone: np.ndarray         # [K,2] polygon over the last entrance_length before it
+    entry_lane: str                   # connector from the yield line onto the ring
+    merge_lane: str                   # ring lane the connector joins
+    yield_to: list = field(default_factory=list)   # ring lanes upstream of the merge point
+
+
+@dataclass
+class RoundaboutExit:
+    arm: str
+    ring_lane: str                    # ring lane the exit leaves from (at its end)
+    exit_lane: str                    # connector from the ring to the road
+    road_lane: str                    # road lane leaving the roundabout
+
+
+@dataclass
+class Roundabout:
+    """A one-lane roundabout, counter-clockwise (right-hand traffic), with entries and exits.
+
+    The ring is split into lanes at every merge and diverge point, in counter-clockwise order.
+    """
+
+    id: str
+    center: np.ndarray                # [2]
+    radius: float                     # m, circulating lane centre line
+    island_radius: float              # m, central island kerb
+    entry_radius: float               # m, entry and exit connector arcs
+    arm_distance: float               # m, from the centre to the yield line / road ends
+    entrance_length: float
+    arms: dict                        # arm name -> outward heading, rad
+    ring_lanes: list = field(default_factory=list)
+    entries: list = field(default_factory=list)
+    exits: list = field(default_factory=list)
+
+    def entry(self, lane_id: str) -> RoundaboutEntry:
+        for e in self.entries:
+            if e.lane_id == lane_id:
+                return e
+        raise KeyError(f"roundabout {self.id!r} has no entry lane {lane_id!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -172,6 +302,12 @@ def _bezier_turn(p0, h0, p1, h1, n: int = 200):
     return pts, np.arctan2(der[:, 1], der[:, 0])
 
 
+def _across(point, heading: float, width: float) -> np.ndarray:
+    """[2,2] segment of ``width`` across the direction ``heading`` at ``point``, left end first."""
+    return np.array([_offset(point[None], np.array([heading]), width / 2)[0],
+                     _offset(point[None], np.array([heading]), -width / 2)[0]])
+
+
 def _strip_polygon(points: np.ndarray, headings: np.ndarray, half_width: float) -> np.ndarray:
     left = _offset(points, headings, half_width)
     right = _offset(points, headings, -half_width)
@@ -231,12 +367,13 @@ class CityMap:
     """A loaded HD map with geometric queries. Build with :func:`load_map`."""
 
     def __init__(self, name, lane_width, lanes, markings, intersections, source=None,
-                 sample_step=0.02):
+                 sample_step=0.02, roundabouts=None):
         self.name = name
         self.lane_width = float(lane_width)
         self.lanes: dict[str, Lane] = lanes
         self.markings: list[Marking] = markings
         self.intersections: dict[str, Intersection] = intersections
+        self.roundabouts: dict[str, Roundabout] = dict(roundabouts or {})
         self.source = source
         self.sample_step = sample_step
         self._index()
@@ -253,7 +390,8 @@ class CityMap:
         self._pts = np.vstack(pts)
         self._pt_lane = np.concatenate(idx)
         self._pt_heading = np.concatenate(hd)
-        road = np.array([self.lanes[self.lane_ids[i]].kind == "road" for i in self._pt_lane])
+        paved = np.array([self.lanes[lid].kind in PAVED_LANE_KINDS for lid in self.lane_ids])
+        road = paved[self._pt_lane]
         self._road_pts = self._pts[road]
         self._road_half_width = np.array([self.lanes[self.lane_ids[i]].width / 2
                                           for i in self._pt_lane[road]])
@@ -266,10 +404,15 @@ class CityMap:
         self._zone_tests = [(iid, a.lane_id, _PolygonTest(a.entrance_zone))
                             for iid, it in self.intersections.items() for a in it.approaches]
         self._seg_cache = {}
+        self._roundabout_trees = []
+        for rid, rb in self.roundabouts.items():
+            ids = [lid for lid, lane in self.lanes.items() if lane.roundabout_id == rid]
+            self._roundabout_trees.append((rid, rb, cKDTree(np.vstack([self.lanes[i].centerline for i in ids])),
+                                           min(self.lanes[i].width for i in ids) / 2))
 
     def __repr__(self):
         return (f"CityMap({self.name!r}, {len(self.lanes)} lanes, "
-                f"{len(self.intersections)} intersections)")
+                f"{len(self.intersections)} intersections, {len(self.roundabouts)} roundabouts)")
 
     def _lane(self, lane_id) -> Lane:
         try:
@@ -377,6 +520,14 @@ class CityMap:
                 out[cand] = distance_to_polyline(xy[cand], box) <= margin_m
         return out
 
+    def in_roundabout(self, x: float, y: float):
+        """Id of the roundabout whose ring, entry or exit lanes' paved strip contains (x, y), or None."""
+        for rid, rb, tree, half_width in self._roundabout_trees:
+            if math.hypot(x - rb.center[0], y - rb.center[1]) <= rb.arm_distance + half_width:
+                if tree.query([x, y])[0] <= half_width:
+                    return rid
+        return None
+
     def entrance_zone_of(self, x: float, y: float):
         """(intersection_id, approach_lane_id) whose entrance zone contains (x, y), or None."""
         for iid, lane_id, test in self._zone_tests:
@@ -478,6 +629,203 @@ def _resolve(path_or_name) -> Path:
     return path
 
 
+def _entrance_zone(lane: Lane, length: float, lw: float) -> np.ndarray:
+    """Polygon over the last ``length`` m of a lane (its width lw)."""
+    mask = lane.s >= lane.length - length
+    return _strip_polygon(lane.centerline[mask], lane.headings[mask], lw / 2)
+
+
+def _arc(center, radius: float, a0: float, a1: float, step: float):
+    """Points and headings of a circular arc around center from polar angle a0 to a1 (rad);
+    counter-clockwise if a1 > a0, else clockwise."""
+    n = max(3, int(math.ceil(abs(a1 - a0) * radius / (step / 2))) + 1)
+    a = np.linspace(a0, a1, n)
+    pts = np.asarray(center, float) + radius * np.column_stack([np.cos(a), np.sin(a)])
+    return pts, a + (math.pi / 2 if a1 > a0 else -math.pi / 2)
+
+
+def _roundabout_shape(node, node_id, where, center, entrance_length, lw, spec) -> Roundabout:
+    """A roundabout's dimensions from its yaml mapping (arms are added by the caller)."""
+    radius = spec.num(node, "radius", where, positive=True)
+    entry_radius = spec.num(node, "entry_radius", where, positive=True)
+    arm_distance = spec.num(node, "arm_distance", where, positive=True)
+    if radius <= lw:
+        raise spec.err(where, f"radius {radius} m must exceed the lane width {lw} m (room for the island)")
+    if entry_radius <= lw / 2:
+        raise spec.err(where, f"entry_radius {entry_radius} m must exceed half the lane width {lw / 2} m")
+    tangent = _entry_tangent_distance(radius, entry_radius, lw)
+    if arm_distance < tangent - 1e-9:
+        raise spec.err(where, f"arm_distance {arm_distance} m is inside the entry curves: with radius "
+                       f"{radius} m and entry_radius {entry_radius} m it must be >= {tangent:.3f} m")
+    return Roundabout(node_id, center, radius, radius - lw / 2, entry_radius, arm_distance,
+                      entrance_length, {})
+
+
+def _entry_tangent_distance(radius: float, entry_radius: float, lw: float) -> float:
+    """Distance from the centre at which an entry's arc (radius entry_radius, on a lane lw / 2 off
+    the arm's axis) leaves the straight arm; the arc touches the ring's centre circle from outside."""
+    return math.sqrt((radius + entry_radius) ** 2 - (lw / 2 + entry_radius) ** 2)
+
+
+def _merge_angle(rb: Roundabout, lw: float) -> float:
+    """Polar angle (rad) between an arm's axis and the point where its entry joins the ring
+    (its exit leaves the ring at the same angle on the other side)."""
+    return math.atan2(lw / 2 + rb.entry_radius, _entry_tangent_distance(rb.radius, rb.entry_radius, lw))
+
+
+def _check_roundabout_arms(rb: Roundabout, lw: float, where, spec) -> None:
+    delta = _merge_angle(rb, lw)
+    order = sorted(rb.arms, key=lambda a: rb.arms[a] % (2 * math.pi))
+    for i, arm in enumerate(order):
+        nxt = order[(i + 1) % len(order)]
+        gap = (rb.arms[nxt] - rb.arms[arm]) % (2 * math.pi)
+        ring_between = (gap - 2 * delta) * rb.radius
+        if ring_between < lw / 2:
+            need = math.degrees(2 * delta + lw / 2 / rb.radius)
+            raise spec.err(where, f"arms {arm!r} and {nxt!r} are {math.degrees(gap):.1f} deg apart; "
+                           f"with radius {rb.radius} m and entry_radius {rb.entry_radius} m arms must be "
+                           f">= {need:.1f} deg apart (entry of one and exit of the next would overlap)")
+
+
+def _build_roundabout(rb: Roundabout, lanes, markings, lane_end_arm, lane_start_arm, lw, step, line_w,
+                      spec) -> None:
+    """Ring lanes, entry and exit connectors, kerbs, splitter islands and yield lines of a roundabout.
+
+    Counter-clockwise circulation. An arm at outward heading th (unit u, v = u turned +90 deg) has
+    its incoming lane lw / 2 on the +v side and its outgoing lane on the -v side. The entry runs
+    straight in to the tangent distance, then turns right on an arc of entry_radius that touches
+    the ring's centre circle at polar angle th + delta; the exit mirrors it from th - delta.
+    """
+    where = f"roundabout {rb.id!r}"
+    c, R, rho, D = rb.center, rb.radius, rb.entry_radius, rb.arm_distance
+    x_a = _entry_tangent_distance(R, rho, lw)
+    delta = _merge_angle(rb, lw)
+    order = sorted(rb.arms, key=lambda a: rb.arms[a] % (2 * math.pi))
+    incoming, outgoing = {}, {}
+    for arm in order:
+        ins = [l for l, a in lane_end_arm.items() if a == (rb.id, arm)]
+        outs = [l for l, a in lane_start_arm.items() if a == (rb.id, arm)]
+        if len(ins) != 1 or len(outs) != 1:
+            raise spec.err(where, f"arm {arm!r} needs one two-way road (one lane in, one lane out), "
+                           f"got lanes in {ins} and out {outs}")
+        incoming[arm], outgoing[arm] = ins[0], outs[0]
+
+    def lane(lid, pts, hds, kind):
+        if lid in lanes:
+            raise spec.err(where, f"its lane id {lid!r} is already a road lane's id")
+        cl, ch, s = _resample(np.vstack(pts), np.concatenate(hds), step)
+        lanes[lid] = Lane(lid, cl, ch, s, lw, kind=kind, roundabout_id=rb.id,
+                          speed_limit=min(lanes[incoming[a]].speed_limit for a in order))
+        return lanes[lid]
+
+    entry_of, exit_of = {}, {}
+    for arm in order:
+        th = rb.arms[arm]
+        u, v = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+        # entry: straight from the yield line to the tangent point, then right onto the ring
+        p0, p1 = c + D * u + lw / 2 * v, c + x_a * u + lw / 2 * v
+        arc_c = c + x_a * u + (lw / 2 + rho) * v
+        arc_pts, arc_h = _arc(arc_c, rho, th - math.pi / 2, th + delta - math.pi, step)
+        n = max(2, int(math.ceil((D - x_a) / (step / 2))) + 1)
+        straight = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0)
+        entry_of[arm] = lane(f"{rb.id}.{arm}.entry", [straight, arc_pts[1:]],
+                             [np.full(n, th + math.pi), arc_h[1:]], "entry")
+        # exit: right off the ring, then straight out to the road
+        arc_c = c + x_a * u - (lw / 2 + rho) * v
+        arc_pts, arc_h = _arc(arc_c, rho, th - delta + math.pi, th + math.pi / 2, step)
+        straight = (c + x_a * u - lw / 2 * v) + np.linspace(0.0, 1.0, n)[:, None] * (D - x_a) * u
+        exit_of[arm] = lane(f"{rb.id}.{arm}.exit", [arc_pts, straight[1:]],
+                            [arc_h, np.full(n - 1, th)], "exit")
+
+    # ring: split at every diverge (th - delta) and merge (th + delta) point, counter-clockwise
+    ring_after = {}     # arm -> (lane passing the arm, lane from its merge to the next arm's diverge)
+    for i, arm in enumerate(order):
+        nxt = order[(i + 1) % len(order)]
+        a0 = rb.arms[arm] % (2 * math.pi)
+        a1 = a0 + (rb.arms[nxt] - rb.arms[arm]) % (2 * math.pi)
+        pts, hds = _arc(c, R, a0 - delta, a0 + delta, step)
+        passing = lane(f"{rb.id}.ring.{arm}", [pts], [hds], "ring")
+        pts, hds = _arc(c, R, a0 + delta, a1 - delta, step)
+        ring_after[arm] = (passing, lane(f"{rb.id}.ring.{arm}.{nxt}", [pts], [hds], "ring"))
+    for i, arm in enumerate(order):
+        nxt = order[(i + 1) % len(order)]
+        prev = order[i - 1]
+        passing, between = ring_after[arm]
+        passing.successors.append(between.id)
+        between.successors.extend([exit_of[nxt].id, ring_after[nxt][0].id])
+        entry_of[arm].successors.append(between.id)
+        exit_of[arm].successors.append(outgoing[arm])
+        in_lane = lanes[incoming[arm]]
+        in_lane.successors.append(entry_of[arm].id)
+        rb.ring_lanes.extend([passing.id, between.id])
+        end_p, end_h = in_lane.centerline[-1], float(in_lane.headings[-1])
+        yield_line = _across(end_p, end_h, lw)
+        rb.entries.append(RoundaboutEntry(arm, in_lane.id, yield_line,
+                                          _entrance_zone(in_lane, rb.entrance_length, lw),
+                                          entry_of[arm].id, between.id,
+                                          [passing.id, ring_after[prev][1].id]))
+        rb.exits.append(RoundaboutExit(arm, ring_after[prev][1].id, exit_of[arm].id, outgoing[arm]))
+        markings.append(Marking("white", yield_line, line_w, dashed=True))
+
+    # kerbs: the island, and between arms: entry's outer edge, the ring's outer edge, next exit's
+    island, _ = _arc(c, rb.island_radius, 0.0, 2 * math.pi, step)
+    markings.append(Marking("white", island, line_w))
+    outer = R + lw / 2
+    for i, arm in enumerate(order):
+        nxt = order[(i + 1) % len(order)]
+        ent, ext = lanes[entry_of[arm].id], lanes[exit_of[nxt].id]
+        a0 = rb.arms[arm] % (2 * math.pi)
+        a1 = a0 + (rb.arms[nxt] - rb.arms[arm]) % (2 * math.pi)
+        ring_edge, _ = _arc(c, outer, a0 + delta, a1 - delta, step)
+        markings.append(Marking("white", np.vstack([_offset(ent.centerline, ent.headings, -lw / 2),
+                                                    ring_edge[1:-1],
+                                                    _offset(ext.centerline, ext.headings, -lw / 2)]), line_w))
+        # splitter island of this arm: the inner edges of its exit and entry outside the ring
+        ent_in = _offset(ent.centerline, ent.headings, lw / 2)
+        ext_in = _offset(lanes[exit_of[arm].id].centerline, lanes[exit_of[arm].id].headings, lw / 2)
+        keep_ent = np.linalg.norm(ent_in - c, axis=1) >= outer
+        keep_ext = np.linalg.norm(ext_in - c, axis=1) >= outer
+        markings.append(Marking("yellow", np.vstack([ext_in[keep_ext], ent_in[keep_ent][1:]]), line_w))
+
+
+def _parse_control(it: Intersection, node, where, spec) -> None:
+    """The intersection's control mode and signal plan (inline mapping or a yaml file it names)."""
+    it.control = spec.get(node, "control", where, str, "reservation")
+    if it.control not in CONTROL_MODES:
+        raise spec.err(where, f"control must be one of {list(CONTROL_MODES)}, got {it.control!r}")
+    plan_doc = node.get("signal_plan")
+    if plan_doc is None:
+        if it.control == "signal":
+            raise spec.err(where, "control 'signal' needs a signal_plan")
+        return
+    if isinstance(plan_doc, str):
+        path = Path(spec.path).parent / plan_doc
+        if not path.is_file():
+            raise spec.err(where, f"signal_plan file not found: {path}")
+        pspec, plan_doc, pwhere = _Spec(path), read_yaml_mapping(path, "signal plan"), "top level"
+    elif isinstance(plan_doc, dict):
+        pspec, pwhere = spec, f"{where} signal_plan"
+    else:
+        raise spec.err(where, f"signal_plan must be a mapping or a yaml file name, got {plan_doc!r}")
+    pspec.only(plan_doc, pwhere, SIGNAL_PLAN_KEYS)
+    offset = pspec.num(plan_doc, "offset", pwhere, 0.0)
+    phases = []
+    for k, ph in enumerate(pspec.get(plan_doc, "phases", pwhere, list)):
+        phwhere = f"{pwhere} phases[{k}]"
+        pspec.only(ph, phwhere, SIGNAL_PHASE_KEYS)
+        arms = pspec.get(ph, "approaches", phwhere, list)
+        if not all(isinstance(a, str) for a in arms):
+            raise pspec.err(phwhere, f"approaches must be arm names (strings), got {arms!r}")
+        all_red = pspec.num(ph, "all_red", phwhere)
+        if all_red < 0:
+            raise pspec.err(phwhere, f"key 'all_red' must be >= 0, got {all_red!r}")
+        phases.append(SignalPhase(tuple(arms), pspec.num(ph, "green", phwhere, positive=True),
+                                  pspec.num(ph, "yellow", phwhere, positive=True), all_red))
+    plan = SignalPlan(phases, offset, source=f"{pspec.path}: {pwhere}")
+    plan.check([a.arm for a in it.approaches])
+    it.signal_plan = plan
+
+
 def load_map(path_or_name: str = "minicity") -> CityMap:
     """Load a map yaml; a bare name such as "minicity" means config/maps/<name>.yaml."""
     path = _resolve(path_or_name)
@@ -485,10 +833,14 @@ def load_map(path_or_name: str = "minicity") -> CityMap:
 
 
 TOP_KEYS = ("name", "lane_width", "sample_step", "speed_limit", "connect_tolerance", "line_width",
-            "intersections", "roads")
-INTERSECTION_KEYS = ("id", "center", "half_size", "entrance_length", "arms")
+            "intersections", "roundabouts", "roads")
+INTERSECTION_KEYS = ("id", "center", "half_size", "entrance_length", "arms", "control", "signal_plan")
+ROUNDABOUT_KEYS = ("id", "center", "radius", "entry_radius", "arm_distance", "entrance_length", "arms")
+SIGNAL_PLAN_KEYS = ("offset", "phases")
+SIGNAL_PHASE_KEYS = ("approaches", "green", "yellow", "all_red")
 ROAD_KEYS = ("id", "speed_limit", "start", "segments", "end", "lanes", "dashed_centre")
-ROAD_END_KEYS = ("intersection", "arm", "pose")
+ROAD_END_KEYS = ("intersection", "roundabout", "arm", "pose")
+NODE_KINDS = ("intersection", "roundabout")
 SEGMENT_KEYS = ("straight", "arc", "radius")
 LANE_KEYS = ("id", "speed_limit", "successors")
 
@@ -502,20 +854,14 @@ def _build(doc, spec: _Spec) -> CityMap:
     tol = spec.num(doc, "connect_tolerance", "top level", 0.03, positive=True)
     line_w = spec.num(doc, "line_width", "top level", 0.05, positive=True)
 
-    # intersections: arms are the places roads attach to
-    intersections = {}
-    arm_pose = {}       # (iid, arm) -> (edge centre point, outward heading)
-    for k, it in enumerate(spec.get(doc, "intersections", "top level", list, [])):
-        where = f"intersections[{k}]"
-        iid = spec.get(it, "id", where, str)
-        where = f"intersection {iid!r}"
-        spec.only(it, where, INTERSECTION_KEYS)
-        if iid in intersections:
-            raise spec.err(where, "duplicate intersection id")
-        center = np.array(spec.vec(it, "center", where, 2))
-        half = spec.num(it, "half_size", where, positive=True)
-        entr = spec.num(it, "entrance_length", where, 1.5, positive=True)
-        arms_deg = spec.get(it, "arms", where, dict)
+    # intersections and roundabouts: their arms are the places roads attach to
+    intersections, roundabouts = {}, {}
+    node_kind = {}      # node id -> "intersection" | "roundabout"
+    node_docs = {}      # node id -> (yaml mapping, where) for the second pass
+    arm_pose = {}       # (node id, arm) -> (edge centre point, outward heading)
+
+    def parse_arms(node, node_id, where, center, distance):
+        arms_deg = spec.get(node, "arms", where, dict)
         if len(arms_deg) < 2:
             raise spec.err(where, "needs at least 2 arms")
         arms = {}
@@ -524,10 +870,43 @@ def _build(doc, spec: _Spec) -> CityMap:
                 raise spec.err(where, f"arm {arm!r}: heading must be a number (deg), got {deg!r}")
             arms[str(arm)] = float(wrap_angle(math.radians(deg)))
             h = arms[str(arm)]
-            arm_pose[(iid, str(arm))] = (center + half * np.array([math.cos(h), math.sin(h)]), h)
-        if half <= lw:
-            raise spec.err(where, f"half_size {half} m must exceed the road half width {lw} m")
-        intersections[iid] = Intersection(iid, center, np.zeros((0, 2)), half, entr, arms)
+            arm_pose[(node_id, str(arm))] = (center + distance * np.array([math.cos(h), math.sin(h)]), h)
+        return arms
+
+    for kind, listing in (("intersection", "intersections"), ("roundabout", "roundabouts")):
+        for k, node in enumerate(spec.get(doc, listing, "top level", list, [])):
+            node_id = spec.get(node, "id", f"{listing}[{k}]", str)
+            where = f"{kind} {node_id!r}"
+            spec.only(node, where, INTERSECTION_KEYS if kind == "intersection" else ROUNDABOUT_KEYS)
+            if node_id in node_kind:
+                raise spec.err(where, f"duplicate intersection/roundabout id (also a {node_kind[node_id]})")
+            node_kind[node_id] = kind
+            node_docs[node_id] = (node, where)
+            center = np.array(spec.vec(node, "center", where, 2))
+            entr = spec.num(node, "entrance_length", where, 1.5, positive=True)
+            if kind == "intersection":
+                half = spec.num(node, "half_size", where, positive=True)
+                arms = parse_arms(node, node_id, where, center, half)
+                if half <= lw:
+                    raise spec.err(where, f"half_size {half} m must exceed the road half width {lw} m")
+                intersections[node_id] = Intersection(node_id, center, np.zeros((0, 2)), half, entr, arms)
+            else:
+                rb = _roundabout_shape(node, node_id, where, center, entr, lw, spec)
+                rb.arms = parse_arms(node, node_id, where, center, rb.arm_distance)
+                _check_roundabout_arms(rb, lw, where, spec)
+                roundabouts[node_id] = rb
+
+    def arm_ref(end, where, side):
+        """(node id, arm) of a road end {intersection|roundabout: id, arm: name}, or None for a pose."""
+        kinds = [k for k in NODE_KINDS if k in end]
+        if not kinds:
+            return None
+        if len(kinds) > 1:
+            raise spec.err(f"{where} {side}", "give 'intersection' or 'roundabout', not both")
+        key = (spec.get(end, kinds[0], f"{where} {side}", str), spec.get(end, "arm", f"{where} {side}", str))
+        if key not in arm_pose or node_kind[key[0]] != kinds[0]:
+            raise spec.err(where, f"{side} refers to unknown {kinds[0]} arm {key[0]}/{key[1]}")
+        return key
 
     # roads -> lanes
     lanes: dict[str, Lane] = {}
@@ -549,14 +928,9 @@ def _build(doc, spec: _Spec) -> CityMap:
         vmax = spec.num(rd, "speed_limit", where, vmax_default, positive=True)
         start = spec.get(rd, "start", where, dict)
         spec.only(start, where + " start", ROAD_END_KEYS)
-        start_arm = None
-        if "intersection" in start:
-            key = (spec.get(start, "intersection", where + " start", str),
-                   spec.get(start, "arm", where + " start", str))
-            if key not in arm_pose:
-                raise spec.err(where, f"start refers to unknown intersection arm {key[0]}/{key[1]}")
-            p, h = arm_pose[key]
-            start_arm = key
+        start_arm = arm_ref(start, where, "start")
+        if start_arm is not None:
+            p, h = arm_pose[start_arm]
         else:
             x, y, hdeg = spec.vec(start, "pose", where + " start", 3)
             p, h = np.array([x, y]), math.radians(hdeg)
@@ -594,11 +968,10 @@ def _build(doc, spec: _Spec) -> CityMap:
         end_arm = None
         if "end" in rd:
             end = spec.get(rd, "end", where, dict)
-            spec.only(end, where + " end", ROAD_END_KEYS[:2])
-            key = (spec.get(end, "intersection", where + " end", str),
-                   spec.get(end, "arm", where + " end", str))
-            if key not in arm_pose:
-                raise spec.err(where, f"end refers to unknown intersection arm {key[0]}/{key[1]}")
+            spec.only(end, where + " end", NODE_KINDS + ("arm",))
+            key = arm_ref(end, where, "end")
+            if key is None:
+                raise spec.err(where + " end", "missing key 'intersection' or 'roundabout'")
             ep, eh = arm_pose[key]
             gap = float(np.linalg.norm(pts[-1] - ep))
             herr = abs(float(wrap_angle(hds[-1] - (eh + math.pi))))
@@ -675,12 +1048,9 @@ def _build(doc, spec: _Spec) -> CityMap:
             a_lane = lanes[al]
             arm = lane_end_arm[al][1]
             end_p, end_h = a_lane.centerline[-1], float(a_lane.headings[-1])
-            stop = np.array([_offset(end_p[None], np.array([end_h]), lw / 2)[0],
-                             _offset(end_p[None], np.array([end_h]), -lw / 2)[0]])
+            stop = _across(end_p, end_h, lw)
             markings.append(Marking("stop", stop, line_w))
-            zone_mask = a_lane.s >= a_lane.length - it.entrance_length
-            zone = _strip_polygon(a_lane.centerline[zone_mask], a_lane.headings[zone_mask], lw / 2)
-            ap = Approach(al, arm, stop, zone)
+            ap = Approach(al, arm, stop, _entrance_zone(a_lane, it.entrance_length, lw))
             candidates = []
             for el in exit_lanes:
                 if lane_start_arm[el][1] == arm:
@@ -707,6 +1077,11 @@ def _build(doc, spec: _Spec) -> CityMap:
                 a_lane.successors.append(tid)
             it.approaches.append(ap)
 
+    for rid, rb in roundabouts.items():
+        _build_roundabout(rb, lanes, markings, lane_end_arm, lane_start_arm, lw, step, line_w, spec)
+    for iid, it in intersections.items():
+        _parse_control(it, *node_docs[iid], spec)
+
     # explicit successors between road lanes, then predecessors, then connectivity checks
     for lid, succ in explicit_succ.items():
         for q in succ:
@@ -729,4 +1104,5 @@ def _build(doc, spec: _Spec) -> CityMap:
         if lane.kind == "road" and not lane.successors:
             raise spec.err(f"lane {lid!r}", "dead end: no successors and it does not reach an "
                            "intersection arm")
-    return CityMap(name, lw, lanes, markings, intersections, source=spec.path, sample_step=step)
+    return CityMap(name, lw, lanes, markings, intersections, source=spec.path, sample_step=step,
+                   roundabouts=roundabouts)
