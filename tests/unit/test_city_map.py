@@ -208,6 +208,40 @@ def test_world_spawns_and_drives_cars_on_the_city(city):
     assert one.poses[1] == pytest.approx((1.5 + 0.3 * one.t, -0.18, 0.0), abs=1e-6)
 
 
+def test_a_pure_pursuit_car_drives_every_roundabout_u_turn_on_the_paved_ring(city):
+    """From each entry once round to its own exit (every entry, ring lane and exit on the way)."""
+    rb = next(iter(city.roundabouts.values()))
+    ring = set(rb.ring_lanes)
+    speed, lookahead = 0.3, 0.35                     # m/s, m
+    for entry in rb.entries:
+        exit_ = next(x for x in rb.exits if x.arm == entry.arm)
+        route, lid = [entry.lane_id, entry.entry_lane], entry.merge_lane
+        while lid != exit_.ring_lane:
+            route.append(lid)
+            lid = next(q for q in city.lanes[lid].successors if q in ring)
+        route += [lid, exit_.exit_lane, exit_.road_lane]
+        path = np.vstack([city.lanes[q].centerline for q in route])
+        world = World(city, 1, rng=np.random.default_rng(0), spawn=False)
+        world.place(0, *city.pose_at(entry.lane_id, city.lanes[entry.lane_id].length - 1.0), speed=speed)
+        deviation = []
+
+        def pure_pursuit(w):
+            x, y, yaw = w.poses[0]
+            dist = np.hypot(path[:, 0] - x, path[:, 1] - y)
+            deviation.append(float(dist.min()))
+            ahead = int(np.argmin(dist)) + np.flatnonzero(dist[int(np.argmin(dist)):] >= lookahead)
+            tx, ty = path[ahead[0]] if len(ahead) else path[-1]
+            alpha = math.atan2(ty - y, tx - x) - yaw
+            return [math.atan(2 * w.params.wheelbase * math.sin(alpha) / lookahead)], [speed]
+
+        world.add_driver(pure_pursuit, period_s=0.05)
+        travel = 1.0 + sum(city.lanes[q].length for q in route[1:-1]) + 1.0
+        events = world.run(travel / speed)
+        assert events == [], (entry.arm, events)
+        assert max(deviation) < 0.03, entry.arm
+        assert city.nearest_lane(*world.poses[0])[0] == exit_.road_lane, entry.arm
+
+
 # ---- loader: the city's keys ----------------------------------------------------------------------
 def _load(tmp_path, doc, name="bad.yaml"):
     """The map ``doc`` (a yaml mapping), written to tmp_path / name and loaded from there."""
