@@ -208,11 +208,33 @@ def test_world_spawns_and_drives_cars_on_the_city(city):
     assert one.poses[1] == pytest.approx((1.5 + 0.3 * one.t, -0.18, 0.0), abs=1e-6)
 
 
+def _pure_pursuit_along(city, route, speed=0.3, lookahead=0.35):
+    """Drive one car from 1 m before the end of route[0] along the lanes of route to 1 m into the
+    last one, steering by pure pursuit on their centre lines: (events, max deviation m, final lane)."""
+    path = np.vstack([city.lanes[q].centerline for q in route])
+    world = World(city, 1, rng=np.random.default_rng(0), spawn=False)
+    world.place(0, *city.pose_at(route[0], city.lanes[route[0]].length - 1.0), speed=speed)
+    deviation = []
+
+    def steer(w):
+        x, y, yaw = w.poses[0]
+        dist = np.hypot(path[:, 0] - x, path[:, 1] - y)
+        nearest = int(np.argmin(dist))
+        deviation.append(float(dist[nearest]))
+        ahead = nearest + np.flatnonzero(dist[nearest:] >= lookahead)
+        tx, ty = path[ahead[0]] if len(ahead) else path[-1]
+        alpha = math.atan2(ty - y, tx - x) - yaw
+        return [math.atan(2 * w.params.wheelbase * math.sin(alpha) / lookahead)], [speed]
+
+    world.add_driver(steer, period_s=0.05)
+    events = world.run((1.0 + sum(city.lanes[q].length for q in route[1:-1]) + 1.0) / speed)
+    return events, max(deviation), city.nearest_lane(*world.poses[0])[0]
+
+
 def test_a_pure_pursuit_car_drives_every_roundabout_u_turn_on_the_paved_ring(city):
     """From each entry once round to its own exit (every entry, ring lane and exit on the way)."""
     rb = next(iter(city.roundabouts.values()))
     ring = set(rb.ring_lanes)
-    speed, lookahead = 0.3, 0.35                     # m/s, m
     for entry in rb.entries:
         exit_ = next(x for x in rb.exits if x.arm == entry.arm)
         route, lid = [entry.lane_id, entry.entry_lane], entry.merge_lane
@@ -220,26 +242,20 @@ def test_a_pure_pursuit_car_drives_every_roundabout_u_turn_on_the_paved_ring(cit
             route.append(lid)
             lid = next(q for q in city.lanes[lid].successors if q in ring)
         route += [lid, exit_.exit_lane, exit_.road_lane]
-        path = np.vstack([city.lanes[q].centerline for q in route])
-        world = World(city, 1, rng=np.random.default_rng(0), spawn=False)
-        world.place(0, *city.pose_at(entry.lane_id, city.lanes[entry.lane_id].length - 1.0), speed=speed)
-        deviation = []
+        events, deviation, final = _pure_pursuit_along(city, route)
+        assert events == [] and deviation < 0.03 and final == exit_.road_lane, (entry.arm, events, deviation)
 
-        def pure_pursuit(w):
-            x, y, yaw = w.poses[0]
-            dist = np.hypot(path[:, 0] - x, path[:, 1] - y)
-            deviation.append(float(dist.min()))
-            ahead = int(np.argmin(dist)) + np.flatnonzero(dist[int(np.argmin(dist)):] >= lookahead)
-            tx, ty = path[ahead[0]] if len(ahead) else path[-1]
-            alpha = math.atan2(ty - y, tx - x) - yaw
-            return [math.atan(2 * w.params.wheelbase * math.sin(alpha) / lookahead)], [speed]
 
-        world.add_driver(pure_pursuit, period_s=0.05)
-        travel = 1.0 + sum(city.lanes[q].length for q in route[1:-1]) + 1.0
-        events = world.run(travel / speed)
-        assert events == [], (entry.arm, events)
-        assert max(deviation) < 0.03, entry.arm
-        assert city.nearest_lane(*world.poses[0])[0] == exit_.road_lane, entry.arm
+def test_a_pure_pursuit_car_drives_every_turn_of_every_box(city):
+    movements = 0
+    for iid, it in city.intersections.items():
+        for ap in it.approaches:
+            for turn, turn_lane in ap.turns.items():
+                route = [ap.lane_id, turn_lane, ap.exit_lanes[turn]]
+                events, deviation, final = _pure_pursuit_along(city, route, speed=0.25)
+                assert events == [] and deviation < 0.03 and final == route[-1], (turn_lane, events, deviation)
+                movements += 1
+    assert movements == 12 + 6 + 6
 
 
 # ---- loader: the city's keys ----------------------------------------------------------------------
