@@ -74,10 +74,14 @@ def test_heartbeat_loss_holds_at_the_line_then_all_way_stop_once_gone_for_good()
 
 def test_a_restarted_detector_counts_only_once_ready_and_a_car_inside_drives_on():
     c = IntersectionClient(ClientParams(heartbeat_timeout=1.5))
-    c.on_heartbeat(0.0, "detector", ready=False)         # first start: warming up is fine
-    c.on_heartbeat(0.0, "reservations")
+    c.on_heartbeat(0.0, "detector")                      # sim clock not started: no evidence
+    assert c.intersection_state(0.5) == "never_heard"
+    c.on_heartbeat(0.1, "detector", ready=False)         # first start: warming up is fine
+    c.on_heartbeat(0.1, "reservations")
     assert c.intersection_state(0.5) == "ok"
-    assert c.intersection_state(2.0) == "lost"
+    c.on_heartbeat(0.5, "detector", ready=True)
+    c.on_heartbeat(0.5, "reservations")
+    assert c.intersection_state(2.1) == "lost"
     c.on_heartbeat(5.0, "detector", ready=False)         # respawned, windows refilling
     c.on_heartbeat(5.0, "reservations")
     assert c.intersection_state(5.1) == "lost" and c.permission(5.1) is False
@@ -107,3 +111,22 @@ def test_a_warned_car_stays_stopped_when_the_intersection_is_lost():
     for t in range(1, 10):
         d.on_heartbeat(float(t), "reservations")
     assert not d.safety_stop(12.0, plan(0.8)) and d.intersection_state(12.0) == "lost"
+
+
+def test_a_warning_does_not_lapse_before_a_dying_detector_is_declared_lost():
+    c = IntersectionClient(ClientParams(warning_timeout=1.5, heartbeat_timeout=1.5))
+    for t in (9.0, 9.5, 10.0):
+        c.on_heartbeat(t, "reservations")
+        c.on_heartbeat(t, "detector")
+    c.on_warning(10.0, True)                              # the last warning ...
+    c.on_heartbeat(10.4, "detector")                      # ... and the detector's last beat
+    for t in (10.5, 11.0, 11.5):
+        c.on_heartbeat(t, "reservations")
+    assert c.safety_stop(11.7, plan(0.8))                 # warning timed out, detector not yet lost
+    assert c.intersection_state(11.95) == "lost" and c.safety_stop(11.95, plan(0.8))
+    # a detector that goes on beating without refreshing the warning: the "cleared" was lost
+    d = IntersectionClient(ClientParams(warning_timeout=1.5, heartbeat_timeout=1.5))
+    d.on_warning(10.0, True)
+    for t in (10.0, 10.5, 11.0, 11.5, 12.0):
+        d.on_heartbeat(t, "detector")
+    assert not d.safety_stop(12.1, plan(0.8))

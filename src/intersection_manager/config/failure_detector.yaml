@@ -22,8 +22,9 @@ bridge_gap_s: 1.0
 # "Now" is the ROS clock (sim or wall), never the data: a pose stamped more than this after now is
 # dropped and counted for its car only [s]. Default 0.5.
 future_tolerance_s: 0.5
-# A pose stamped more than this before now is dropped and counted for its car [s]. Default 1.0.
-max_age_s: 1.0
+# A pose stamped more than this before now is dropped and counted for its car [s]. Default 2.0
+# (a loaded computer at real-time factor 2 may hand over a pose 1 s of sim time late).
+max_age_s: 2.0
 # Mocap validation: header.frame_id must be this frame (REP-105). Default world.
 frame_id: world
 # Mocap validation: a quaternion whose norm differs from 1 by more than this (e.g. all zeros) is

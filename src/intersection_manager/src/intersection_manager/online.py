@@ -47,7 +47,7 @@ class OnlineDetectorParams:
     map_name: str = "minicity"
     bridge_gap_s: float = 1.0
     future_tolerance_s: float = 0.5
-    max_age_s: float = 1.0
+    max_age_s: float = 2.0
     frame_id: str = "world"
     quaternion_tolerance: float = 0.01
 
@@ -141,7 +141,7 @@ class OnlineDetector:
                  clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
                  min_travel_m: float = 0.5, threat_distance_m: float = 3.0, standing_clear_ticks: int = 20,
                  stopped_s: float = 2.0, stopped_travel_m: float = 0.1, bridge_gap_s: float | None = None,
-                 future_tolerance_s: float = 0.5, max_age_s: float = 1.0):
+                 future_tolerance_s: float = 0.5, max_age_s: float = 2.0):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz

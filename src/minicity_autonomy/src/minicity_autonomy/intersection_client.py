@@ -11,7 +11,7 @@ Fail safe, not fail open: the intersection computer's heartbeat is ``/intersecti
 (reservation manager) and ``/intersection/detector_status`` (failure detector); the node passes
 each to :meth:`IntersectionClient.on_heartbeat`. Once a source has been heard it is required:
 when one is silent for ``heartbeat_timeout`` s (or after such a loss the detector is back but not
-ready yet: its windows refill), the intersection is "lost": the car drops its grant, holds at
+ready yet although it was before: its windows refill), the intersection is "lost": the car drops its grant, holds at
 the stop line (permission False; a car already inside the box drives on) and a car warned
 within ``warning_timeout`` before the loss keeps its safety stop. Only once the intersection has
 been lost for ``manager_gone_s`` s is it "gone" for good, and the car proceeds under the
@@ -63,6 +63,7 @@ class IntersectionClient:
         self._heard = {}             # heartbeat source -> (t last heard, ready)
         self._lost_since = None      # t the intersection was found lost, None while healthy
         self._ever_lost = False
+        self._ever_ready = set()     # sources that reported ready at least once
         self._log = []
         self._logged_state = OK
 
@@ -70,7 +71,11 @@ class IntersectionClient:
     def on_heartbeat(self, t: float, source: str, ready: bool = True):
         """A heartbeat of one part of the intersection computer ("reservations": signal_state,
         "detector": detector_status with ``ready`` False while its windows warm up)."""
+        if not t > 0:
+            return          # the node's clock has not started (sim time before /clock): no evidence
         self._heard[str(source)] = (float(t), bool(ready))
+        if ready:
+            self._ever_ready.add(str(source))
 
     def _unhealthy(self, t: float):
         """('', None) while every heard source is fresh (and, after a loss, ready), else (why, since
@@ -78,7 +83,7 @@ class IntersectionClient:
         for source, (t_heard, ready) in sorted(self._heard.items()):
             if t - t_heard > self.params.heartbeat_timeout:
                 return f"no heartbeat from the intersection {source} for {t - t_heard:.1f} s", t_heard
-            if self._ever_lost and not ready:
+            if self._ever_lost and not ready and source in self._ever_ready:
                 return f"the intersection {source} is back but not ready", t
         return "", None
 
@@ -167,7 +172,13 @@ class IntersectionClient:
             return False
         if t - self._warning_t <= self.params.warning_timeout:
             return True
-        return self.intersection_state(t) == LOST and self._lost_warned
+        state = self.intersection_state(t)
+        if state != OK:
+            return state == LOST and self._lost_warned
+        # timed out: a lost "cleared" only if the detector went on beating without refreshing it;
+        # a detector falling silent is the heartbeat timeout's to judge, not a clear
+        beat = self._heard.get("detector")
+        return beat is not None and beat[0] - self._warning_t <= self.params.warning_timeout
 
     def safety_stop(self, t: float, plan, ignore_traffic_rules: bool = False) -> bool:
         """Stop through the mux's safety input: warned and not already inside the box. A car with
