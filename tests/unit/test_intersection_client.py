@@ -89,6 +89,9 @@ def test_a_restarted_detector_counts_only_once_ready_and_a_car_inside_drives_on(
     c.on_heartbeat(6.0, "reservations")
     assert c.intersection_state(6.1) == "ok"
     assert "back" in c.take_log()[-1]
+    c.on_heartbeat(6.5, "detector", ready=False)         # later, one car's window refills: no hold
+    c.on_heartbeat(6.5, "reservations")
+    assert c.intersection_state(6.6) == "ok"
     c.step(7.0, plan(0.0, inside="I0"), 0.3)
     assert not c.safety_stop(9.0, plan(0.0, inside="I0"))  # never stop inside the box
 

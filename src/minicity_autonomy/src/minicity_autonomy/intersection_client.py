@@ -94,7 +94,8 @@ class IntersectionClient:
         why, since = self._unhealthy(t)
         if not why:
             if self._lost_since is not None:
-                self._lost_since = None
+                # recovered (ready again): later warm-ups of single cars' windows do not hold anyone
+                self._lost_since, self._ever_lost = None, False
                 self._note(t, OK, "intersection heartbeat back")
             return OK
         if self._lost_since is None:
