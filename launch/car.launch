@@ -24,7 +24,7 @@
   <arg name="perception_timeout" default="0.5" doc="s; the car stops when its perceived_cars (obstacle sensor) report is older; 0 = a car without an obstacle sensor (no check, no collision avoidance)"/>
 
   <group ns="$(arg car)">
-    <node pkg="failure_injection" type="failure_manager" name="failure_manager" output="screen" required="true">
+    <node pkg="failure_injection" type="failure_manager" name="failure_manager" output="screen" respawn="true" respawn_delay="1">
       <rosparam command="load" file="$(find failure_injection)/config/failure_manager.yaml"/>
       <param name="allow_failure_injection" value="$(arg inject)"/>
       <param name="vehicle_id" value="$(arg car)"/>
@@ -33,14 +33,14 @@
       <param name="seed" value="$(arg seed)"/>
     </node>
 
-    <node pkg="minicity_autonomy" type="lane_detector" name="lane_detector" output="screen">
+    <node pkg="minicity_autonomy" type="lane_detector" name="lane_detector" output="screen" respawn="true" respawn_delay="1">
       <rosparam command="load" file="$(find minicity_autonomy)/config/lane_detector.yaml"/>
       <remap unless="$(arg sim)" from="camera/image_raw" to="$(arg hw_camera_topic)"/>
       <param unless="$(arg sim)" name="camera_intrinsics" value="$(find minicity_hardware)/config/cars/$(arg car)/camera_intrinsics.yaml"/>
       <param unless="$(arg sim)" name="camera_extrinsics" value="$(find minicity_hardware)/config/cars/$(arg car)/camera_mount.yaml"/>
     </node>
 
-    <node pkg="minicity_autonomy" type="autonomy" name="autonomy" output="screen">
+    <node pkg="minicity_autonomy" type="autonomy" name="autonomy" output="screen" respawn="true" respawn_delay="1">
       <rosparam command="load" file="$(find minicity_autonomy)/config/autonomy.yaml"/>
       <rosparam command="load" file="$(find minicity_autonomy)/config/planner.yaml" ns="planner"/>
       <rosparam command="load" file="$(find minicity_autonomy)/config/controller.yaml" ns="controller"/>
@@ -53,23 +53,23 @@
       <remap from="localization" to="$(arg mocap_topic)"/>
     </node>
 
-    <node pkg="failure_injection" type="noisy_driver" name="noisy_driver" output="screen">
+    <node pkg="failure_injection" type="noisy_driver" name="noisy_driver" output="screen" respawn="true" respawn_delay="1">
       <rosparam command="load" file="$(find failure_injection)/config/noisy_driver.yaml"/>
       <param name="allow_failure_injection" value="$(arg inject)"/>
       <param name="seed" value="$(arg seed)"/>
     </node>
 
-    <node pkg="minicity_autonomy" type="command_mux" name="command_mux" output="screen" required="true">
+    <node pkg="minicity_autonomy" type="command_mux" name="command_mux" output="screen" respawn="true" respawn_delay="1">
       <rosparam command="load" file="$(find minicity_autonomy)/config/mux.yaml"/>
       <rosparam command="load" file="$(find minicity_autonomy)/config/limits.yaml" ns="limits"/>
       <remap unless="$(arg sim)" from="ackermann_cmd" to="$(arg hw_motor_topic)"/>
     </node>
 
     <group if="$(arg joystick)">
-      <node pkg="failure_injection" type="joy_teleop" name="joy_teleop" output="screen">
+      <node pkg="failure_injection" type="joy_teleop" name="joy_teleop" output="screen" respawn="true" respawn_delay="1">
         <rosparam command="load" file="$(find failure_injection)/config/teleop.yaml"/>
       </node>
-      <node unless="$(eval joy_device == '')" pkg="failure_injection" type="joy_reader" name="joy_reader" output="screen">
+      <node unless="$(eval joy_device == '')" pkg="failure_injection" type="joy_reader" name="joy_reader" output="screen" respawn="true" respawn_delay="1">
         <param name="device" value="$(arg joy_device)"/>
       </node>
     </group>

@@ -61,12 +61,13 @@ def fail_fast(exc: Exception) -> None:
     raise SystemExit(2)
 
 
-def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0) -> None:
+def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0, before_exit=None) -> None:
     """Exit loudly (non-zero) when the ROS master comes back as a new process: rospy never
     re-registers its topics and services with a restarted master, so the node would run deaf and
     mute. The node's private parameters are put back on the new master first, so roslaunch's
     ``respawn`` brings the node back registered and configured. A master that is merely
-    unreachable (being restarted) is waited for."""
+    unreachable (being restarted) is waited for. ``before_exit``: called first (a motor driver
+    brakes there, since ``os._exit`` runs no shutdown hooks)."""
     import os
     import threading
     import time
@@ -91,6 +92,11 @@ def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0) -> 
                     rospy.logerr(f"{name}: could not restore my parameters on the new master: {exc}")
                 rospy.logfatal(f"{name}: the ROS master restarted (pid {first_pid} -> {pid}); exiting so "
                                "respawn brings this node back registered with it")
+                if before_exit is not None:
+                    try:
+                        before_exit()
+                    except Exception as exc:   # still exit: a deaf node must not keep running
+                        rospy.logerr(f"{name}: before exit: {exc}")
                 os._exit(3)
 
     threading.Thread(target=watch, name="master-watch", daemon=True).start()
