@@ -200,3 +200,19 @@ def test_failure_manager_guard():
     assert status_rejection("/car1/failure_manager", "/car1/failure_manager", True) == ""
     assert "not by this car's" in status_rejection("/intruder", "/car1/failure_manager", True)
     assert "disabled" in status_rejection("/car1/failure_manager", "/car1/failure_manager", False)
+
+
+def test_status_gate_applies_only_its_own_failure_manager():
+    from types import SimpleNamespace
+
+    from failure_injection.injection import StatusGate
+
+    warnings = []
+    gate = StatusGate("/car1/autonomy", "/car1/failure_manager", True, warnings.append)
+    own = SimpleNamespace(mode="speeding", _connection_header={"callerid": "/car1/failure_manager"})
+    spoof = SimpleNamespace(mode="speeding", _connection_header={"callerid": "/intruder"})
+    assert gate.accepts(own) and not warnings
+    assert not gate.accepts(spoof) and "/intruder" in warnings[-1] and "/car1/autonomy" in warnings[-1]
+    assert not gate.accepts(SimpleNamespace(mode="manual"))          # no connection header: unknown publisher
+    off = StatusGate("/car1/autonomy", "/car1/failure_manager", False, warnings.append)
+    assert not off.accepts(own) and "disabled" in warnings[-1]

@@ -107,3 +107,21 @@ def status_rejection(callerid: str, expected_publisher: str, allow_injection: bo
     if callerid != expected_publisher:
         return f"published by {callerid or 'an unknown node'!s}, not by this car's {expected_publisher}"
     return ""
+
+
+class StatusGate:
+    """The car nodes' filter of received ``failure_status`` messages (:func:`status_rejection`).
+
+    ``warn(text)`` reports a rejection (the nodes pass a throttled rospy warning); ``node`` names the
+    receiving node in it. The caller id is read from the message's rospy connection header.
+    """
+
+    def __init__(self, node: str, expected_publisher: str, allow_injection: bool, warn):
+        self.node, self.expected_publisher, self.allow_injection, self.warn = node, expected_publisher, allow_injection, warn
+
+    def accepts(self, msg) -> bool:
+        callerid = (getattr(msg, "_connection_header", None) or {}).get("callerid", "")
+        why = status_rejection(callerid, self.expected_publisher, self.allow_injection)
+        if why:
+            self.warn(f"{self.node}: ignored failure_status (mode {getattr(msg, 'mode', '?')!r}): {why}")
+        return not why
