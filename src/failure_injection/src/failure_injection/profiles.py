@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from failure_injection.modes import MODES, is_unsafe
+from minicity_common.params import read_yaml_mapping
 
 PROFILES_DIR = Path(__file__).resolve().parents[2] / "config" / "profiles"
 
@@ -93,13 +93,7 @@ def _resolve(name_or_path) -> Path:
 def load_profile(name_or_path) -> Profile:
     """Load and validate a profile by name (config/profiles/<name>.yaml) or path."""
     path = _resolve(name_or_path)
-    try:
-        with open(path) as f:
-            doc = yaml.safe_load(f)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid yaml: {exc}") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"{path}: expected a mapping with mode, parameters, ...")
+    doc = read_yaml_mapping(path, "failure profile")
     unknown = sorted(set(doc) - {"mode", "description", "parameters", *FLAGS})
     if unknown:
         raise ValueError(f"{path}: unknown key(s) {unknown}; expected mode, description, parameters, {', '.join(FLAGS)}")

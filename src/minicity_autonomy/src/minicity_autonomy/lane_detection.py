@@ -21,7 +21,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
+
+from minicity_common.params import read_yaml_mapping
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 PROFILE_DIR = CONFIG_DIR / "lane_profiles"
@@ -72,11 +73,7 @@ def load_profile(name_or_path: str = "minicity") -> dict:
     if not path.is_file():
         known = sorted(p.stem for p in PROFILE_DIR.glob("*.yaml"))
         raise ValueError(f"lane profile {name_or_path!r}: no file {path} (known profiles: {', '.join(known)})")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"lane profile {path}: not valid yaml ({exc})") from None
-    return validate_profile(data, source=str(path))
+    return validate_profile(read_yaml_mapping(path, "lane profile"), source=str(path))
 
 
 def validate_profile(profile: dict, source: str = "<profile>") -> dict:
