@@ -172,3 +172,22 @@ def test_real_images_match_hand_annotations(entry):
 def test_real_profiles_see_nothing_on_black(profile):
     frame = LaneDetector(profile).detect(np.zeros((480, 640, 3), np.uint8))
     assert frame.lines == [] and frame.confidence == 0.0
+
+
+def test_lane_detector_node_yaml_documents_exactly_the_node_parameters(tmp_path):
+    import dataclasses
+
+    import yaml
+
+    from minicity_autonomy.lane_detection import LaneDetectorNodeParams
+    from minicity_autonomy.package_paths import CONFIG_DIR
+    from minicity_common.params import load_params_yaml
+
+    path = CONFIG_DIR / "lane_detector.yaml"
+    documented = set(yaml.safe_load(path.read_text()))
+    assert documented == {f.name for f in dataclasses.fields(LaneDetectorNodeParams)}
+    assert load_params_yaml(LaneDetectorNodeParams, path) == LaneDetectorNodeParams()
+    bad = tmp_path / "lane_detector.yaml"
+    bad.write_text("profile: minicity\nmin_confidence: 0.3\n")
+    with pytest.raises(ValueError, match=r"lane_detector\.yaml.*min_confidence"):
+        load_params_yaml(LaneDetectorNodeParams, bad)

@@ -16,6 +16,7 @@ Colour profiles (HSV ranges, ROI, Canny/Hough settings, ...) live in ``config/la
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,6 +63,24 @@ _DEFAULT_PROFILE = {
     "base_link_samples": 8,
 }
 _COLOUR_KEYS = {"role", "hsv_lo", "hsv_hi", "v_above_median"}
+
+
+@dataclass
+class LaneDetectorNodeParams:
+    """Parameters of the lane_detector node (config/lane_detector.yaml)."""
+    profile: str = "minicity"          # colour profile name in config/lane_profiles/ or a yaml path
+    camera_intrinsics: str = ""        # camera_info yaml; "" = minicity_common's default calibration
+    camera_extrinsics: str = ""        # mount yaml; "" = minicity_common's default mount
+    lateral_offset_m: float = 0.0      # m, initial lane-offset hook (lane_shift sets it at run time)
+
+    def validate(self, origin: str) -> None:
+        if not isinstance(self.profile, str) or not self.profile:
+            raise ValueError(f"{origin}: 'profile' must be a profile name or path, got {self.profile!r}")
+        for key in ("camera_intrinsics", "camera_extrinsics"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"{origin}: '{key}' must be a path string, got {getattr(self, key)!r}")
+        if not isinstance(self.lateral_offset_m, (int, float)) or not math.isfinite(self.lateral_offset_m):
+            raise ValueError(f"{origin}: 'lateral_offset_m' must be a finite number of metres")
 
 
 # ====================================================================== profiles
