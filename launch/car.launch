@@ -70,6 +70,7 @@
         <rosparam command="load" file="$(find failure_injection)/config/teleop.yaml"/>
       </node>
       <node unless="$(eval joy_device == '')" pkg="failure_injection" type="joy_reader" name="joy_reader" output="screen" respawn="true" respawn_delay="1">
+        <rosparam command="load" file="$(find failure_injection)/config/joy_reader.yaml"/>
         <param name="device" value="$(arg joy_device)"/>
       </node>
     </group>

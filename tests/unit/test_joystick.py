@@ -66,3 +66,25 @@ def test_unknown_joystick_error_lists_the_present_ones(tmp_path):
             resolve_device(spec, sys_dir, dev_dir)
         for word in words:
             assert word in str(err.value)
+
+
+def test_joy_reader_yaml_documents_exactly_the_node_parameters(tmp_path):
+    import dataclasses
+    from pathlib import Path
+
+    import pytest
+    import yaml
+
+    from failure_injection.joystick import JoyReaderParams
+    from minicity_common.params import load_params_yaml
+
+    path = Path(__file__).resolve().parents[2] / "src" / "failure_injection" / "config" / "joy_reader.yaml"
+    assert set(yaml.safe_load(path.read_text())) == {f.name for f in dataclasses.fields(JoyReaderParams)}
+    assert load_params_yaml(JoyReaderParams, path) == JoyReaderParams()
+    bad = tmp_path / "joy_reader.yaml"
+    bad.write_text("rate: 0\n")
+    with pytest.raises(ValueError, match=r"joy_reader\.yaml.*rate"):
+        load_params_yaml(JoyReaderParams, bad)
+    bad.write_text("devcie: /dev/input/js1\n")
+    with pytest.raises(ValueError, match="devcie"):
+        load_params_yaml(JoyReaderParams, bad)

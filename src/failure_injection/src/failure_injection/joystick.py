@@ -8,6 +8,7 @@ type bit 0x01 = button, 0x02 = axis, 0x80 = initial state. Axes are scaled to [-
 ``joy`` package's sign convention (stick up / left positive).
 """
 import struct
+from dataclasses import dataclass
 
 JS_EVENT = struct.Struct("<IhBB")
 JS_EVENT_BUTTON, JS_EVENT_AXIS, JS_EVENT_INIT = 0x01, 0x02, 0x80
@@ -47,6 +48,24 @@ def encode_event(kind: int, number: int, value: int, time_ms: int = 0) -> bytes:
 
 # ---------------------------------------------------------------------- device selection
 SYSFS_INPUT = "/sys/class/input"
+
+
+@dataclass
+class JoyReaderParams:
+    """Parameters of the joy_reader node (config/joy_reader.yaml)."""
+    device: str = "/dev/input/js0"     # joystick-API path, an evdev path of a joystick, or its name
+    rate: float = 50.0                 # Hz, Joy publishing rate
+    retry: float = 1.0                 # s, between attempts to (re)open the device
+    sysfs_dir: str = SYSFS_INPUT       # where the kernel lists input devices
+    input_dir: str = "/dev/input"      # their device nodes
+
+    def validate(self, origin: str) -> None:
+        if not isinstance(self.device, str) or not self.device:
+            raise ValueError(f"{origin}: 'device' must be a joystick path or name, got {self.device!r}")
+        for key in ("rate", "retry"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or value == float("inf"):
+                raise ValueError(f"{origin}: '{key}' must be a positive number, got {value!r}")
 
 
 def list_joysticks(sysfs_dir=SYSFS_INPUT, dev_dir="/dev/input") -> list:
