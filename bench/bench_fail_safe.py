@@ -3,20 +3,27 @@
 (intersection.launch).
 
 * autonomy killed: SIGKILL of /car1/autonomy while the car cruises; latency = the first
-  ``/car1/ackermann_cmd`` with speed 0 after the kill (the mux's deadman on the stale autonomy
-  input, then its deceleration limit). The node is started again with rosrun between repetitions.
+  ``/car1/ackermann_cmd`` with speed 0 after the kill (the mux's watchdog on the stale autonomy
+  input). car.launch respawns the node; the next repetition waits until the car cruises again.
 * intersection heartbeat lost: SIGKILL of /failure_detector (roslaunch respawns it); latency = the
   car's autonomy node logging that it holds at the stop line (its intersection client's decision:
   heartbeat_timeout after the last beat it heard). Repeated after the detector is back and ready.
 """
 import os
 import signal
-import subprocess
 import time
 
 import numpy as np
 
 REPS = int(os.environ.get("BENCH_FAIL_SAFE_REPS", 3))
+
+
+def _alive_other(session, launch_proc, old_pid) -> bool:
+    """True once a process of the autonomy node other than ``old_pid`` runs under ``launch_proc``."""
+    try:
+        return session.node_pid(launch_proc, "autonomy") != old_pid
+    except RuntimeError:
+        return False
 
 
 def bench():
@@ -65,20 +72,15 @@ def bench():
             time.sleep(1.0)
 
         autonomy_kill = []
-        for k in range(REPS):
+        for _ in range(REPS):
             wait_for(lambda: len(cmds) > 10 and cmds[-1][1] > 0.15, 60, "the car does not cruise")
-            pid = session.node_pid(car, "autonomy") if k == 0 else restarted.pid
+            pid = session.node_pid(car, "autonomy")      # car.launch respawns it after each kill
             n_cmds = len(cmds)
             t_kill = time.monotonic()
             os.kill(pid, signal.SIGKILL)
             wait_for(lambda: any(s == 0.0 for _, s in cmds[n_cmds:]), 5, "no zero command after the kill")
             autonomy_kill.append(next(t for t, s in cmds[n_cmds:] if s == 0.0) - t_kill)
-            restarted = subprocess.Popen(
-                ["rosrun", "minicity_autonomy", "autonomy", "__name:=autonomy", "__ns:=/car1",
-                 "localization:=/vrpn_client_node/car1/pose"], env=session.env, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL, start_new_session=True)
-            session.procs.append(restarted)
-            restarted.log_path = os.devnull
+            wait_for(lambda: _alive_other(session, car, pid), 30, "car.launch did not respawn the autonomy node")
         rospy.signal_shutdown("bench done")
     finally:
         session.close()

@@ -1,7 +1,9 @@
 """Run every ``bench/bench_*.py`` and write one markdown table (``make bench``)."""
 import argparse
 import importlib.util
+import json
 import platform
+import subprocess
 import sys
 import time
 import traceback
@@ -21,18 +23,31 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default=str(HERE / "RESULTS.md"))
     parser.add_argument("only", nargs="*", help="benchmark file stems to run (default: all)")
+    parser.add_argument("--one", help=argparse.SUPPRESS)   # internal: run one file, print its rows as json
     args = parser.parse_args(argv)
+    if args.one:
+        try:
+            rows = load(Path(args.one)).bench()
+        except Exception:
+            traceback.print_exc()
+            return 1
+        sys.stdout.flush()
+        print(json.dumps(rows))
+        return 0
     rows, failures = [], []
     for path in sorted(HERE.glob("bench_*.py")):
         if args.only and path.stem not in args.only:
             continue
         print(f"[bench] {path.name} ...", flush=True)
         t0 = time.time()
-        try:
-            rows += load(path).bench()
-        except Exception:
-            failures.append((path.name, traceback.format_exc()))
-            print(failures[-1][1], file=sys.stderr)
+        # each benchmark in a process of its own: ROS benchmarks each init a rospy node, and none
+        # inherits another's threads, caches or torch settings
+        proc = subprocess.run([sys.executable, str(HERE / "run_all.py"), "--one", str(path)],
+                              stdout=subprocess.PIPE, text=True)
+        if proc.returncode == 0:
+            rows += json.loads(proc.stdout.strip().splitlines()[-1])
+        else:
+            failures.append((path.name, f"exit code {proc.returncode}"))
         print(f"[bench] {path.name} done in {time.time() - t0:.1f} s", flush=True)
     lines = [
         "# Benchmark results",
