@@ -52,3 +52,16 @@ def shared_dir():
     if not SHARED.is_dir():
         pytest.fail(f"{SHARED} is missing: the tests read the shared third-party data beside the checkout")
     return SHARED
+
+
+@pytest.fixture(scope="session")
+def speed_detector(tmp_path_factory):
+    """A speed-threshold baseline at 0.4 m/s as a checkpoint file: a car at 0.5 m/s is unsafe, a
+    parked one is not (the intersection tests' predictable detector)."""
+    from intersection_manager.baselines import ThresholdBaseline
+
+    det = ThresholdBaseline("speed-threshold")
+    det.params = {"reduce": "mean", "threshold": 0.4, "val_accuracy": 1.0}
+    path = tmp_path_factory.mktemp("det") / "speed-threshold.json"
+    det.save(path)
+    return path

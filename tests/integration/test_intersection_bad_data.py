@@ -10,7 +10,6 @@ import rospy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 
-from intersection_manager.baselines import ThresholdBaseline
 from minicity_common.rosutil import pose_stamped
 from minicity_experiments.ros_session import ROOT, TopicProbe
 from minicity_msgs.msg import FailureEstimate
@@ -21,15 +20,11 @@ CARS = ("fast", "future", "skewed")
 
 
 @pytest.fixture(scope="module")
-def streamed(ros, rospy_node, tmp_path_factory):
+def streamed(ros, rospy_node, speed_detector):
     """14 s of 100 Hz poses stamped with the clock: 'fast' (0.5 m/s, flagged by a 0.4 m/s speed
     threshold) has a 0.5 s NaN burst at 11 s; 'future' gets one pose stamped +3600 s at 2 s;
     'skewed' gets all-zero quaternions and a wrong frame; 'intruder' is not in the list."""
-    det = ThresholdBaseline("speed-threshold")
-    det.params = {"reduce": "mean", "threshold": 0.4, "val_accuracy": 1.0}
-    path = tmp_path_factory.mktemp("det") / "speed-threshold.json"
-    det.save(path)
-    proc = ros.launch("launch/intersection.launch", checkpoint=str(path), vehicles="[" + ",".join(CARS) + "]")
+    proc = ros.launch("launch/intersection.launch", checkpoint=str(speed_detector), vehicles="[" + ",".join(CARS) + "]")
     ros.wait_for_topic("/intersection/detector_status", timeout=60)
     pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=100)
             for v in CARS + ("intruder",)}

@@ -10,21 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from intersection_manager.baselines import ThresholdBaseline
 from minicity_experiments.ros_session import ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 HERE = Path(__file__).resolve().parent
-
-
-@pytest.fixture(scope="module")
-def speed_detector(tmp_path_factory):
-    det = ThresholdBaseline("speed-threshold")
-    det.params = {"reduce": "mean", "threshold": 0.4, "val_accuracy": 1.0}
-    path = tmp_path_factory.mktemp("det") / "speed-threshold.json"
-    det.save(path)
-    return path
 
 
 @pytest.mark.parametrize("fault", ["failure_detector", "reservation_manager", "master"])

@@ -8,7 +8,6 @@ import pytest
 import rospy
 from geometry_msgs.msg import PoseStamped
 
-from intersection_manager.baselines import ThresholdBaseline
 from minicity_msgs.msg import FailureEstimate, IntersectionWarning, SignalState
 from minicity_msgs.srv import RequestReservation
 from minicity_experiments.ros_session import TopicProbe
@@ -16,16 +15,6 @@ from minicity_common.map import load_map
 from minicity_common.rosutil import pose_stamped
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture(scope="module")
-def speed_detector(tmp_path_factory):
-    """A speed-threshold baseline at 0.4 m/s: a car at 0.5 m/s is unsafe, a parked one is not."""
-    det = ThresholdBaseline("speed-threshold")
-    det.params = {"reduce": "mean", "threshold": 0.4, "val_accuracy": 1.0}
-    path = tmp_path_factory.mktemp("det") / "speed-threshold.json"
-    det.save(path)
-    return path
 
 
 @pytest.fixture(scope="module")
