@@ -679,7 +679,8 @@ class Planner:
 
     # ---- main entry --------------------------------------------------------------------------
     def plan(self, t: float, pose, lane_detection=None, perceived_cars=(), intersection_permission=None,
-             pose_stamp: float = None, measured_speed: float = None, perception_stamp: float = None) -> PlanOutput:
+             pose_stamp: float = None, measured_speed: float = None, perception_stamp: float = None,
+             light=None) -> PlanOutput:
         """Plan at time ``t`` (s).
 
         ``pose``: (x, y, yaw) world, or None if localization is missing; ``pose_stamp``: when it was
@@ -689,6 +690,9 @@ class Planner:
         intersection manager: all-way stop). ``perception_stamp``: when ``perceived_cars`` was
         sensed (None = now); older than ``perception_timeout`` (or -inf: nothing yet) makes a car
         with collision avoidance stop: it cannot see what is ahead (``perception_timeout`` 0: no check).
+        ``light``: the :class:`minicity_common.traffic_light.ApproachLight` of the car's approach at
+        the next signalized stop line, or None (no fresh light: at a signalized intersection the car
+        holds at the stop line, fail safe).
         """
         p = self.params
         if (pose is None or len(pose) < 3 or not all(math.isfinite(float(v)) for v in pose[:3])
