@@ -5,9 +5,13 @@ respect_speed_limit: true    # cap at the map lane's speed_limit unless ignore_t
 ignore_traffic_rules: false  # true: drive through stop lines (failing cars)
 collision_avoidance: true    # false: do not slow for cars ahead (failing cars)
 # route
-route_mode: scripted         # scripted: cycle route_turns at each intersection | random: seeded random turns
+route_mode: scripted         # scripted: cycle route_turns at each intersection | random: seeded random turns | mission: shortest routes to seeded destinations (minicity_autonomy.missions)
 route_turns: [left, straight, right]   # turn sequence for scripted routes
 route_horizon: 4             # lanes kept planned ahead of the car
+mission_kind: endless        # route_mode mission: endless (a new random destination each time one is reached) | sequence (mission_destinations, then park at the last)
+mission_destinations: 3      # -, destinations of a sequence mission (>= 1)
+mission_seed: 0              # -, 0: destinations drawn from the car's own seeded stream (autonomy seed); > 0: from this seed (every car with it gets the same destinations)
+mission_margin: 0.8          # m, drawn destinations keep this far from both ends of their road lane
 # path
 path_length: 2.0             # m of path ahead of the car
 path_step: 0.05              # m between path points
@@ -21,6 +25,7 @@ min_turn_speed_ratio: 0.75   # -, turns never slow below this fraction of desire
 min_speed: 0.1               # m/s, slowest non-zero planned speed (below it the car stops)
 curvature_preview: 0.8       # m ahead over which the tightest curvature sets the speed
 stop_decel: 0.4              # m/s^2, comfortable deceleration for stop lines and cars ahead
+yellow_decel: 0.5            # m/s^2, signal: on yellow the car stops if it can at this deceleration after stop_lag, else it drives on (also the braking for red)
 stop_lag: 0.45               # s, the car keeps its speed this long before braking takes effect (0.15 s command delay + 0.3 s speed lag)
 stop_line_margin: 0.45       # m, the pose (rear axle) stops this far before the stop line (front bumper ~0.42 m ahead)
 stop_tolerance: 0.06         # m, within this of the stop point counts as stopped at the line
@@ -34,6 +39,8 @@ tie_tolerance: 0.4           # s, all-way stop: cars that stopped within this of
 timing_uncertainty: 0.5      # s, all-way stop: how far two cars' estimates of who stopped first may differ (each sees itself at once and the other through its sensor: both perception delays, two planning periods); a car on our right keeps its tie this much longer
 car_front_reach: 0.42        # m, rear axle to front bumper of a perceived car (its body for the box-occupied check)
 track_timeout: 0.5           # s, all-way stop: a car at a stop line not perceived for this long is forgotten
+critical_gap: 8.0            # s, roundabout entry: yield while a circulating car would reach the merge point within this (at circulating_speed)
+circulating_speed: 0.3       # m/s, roundabout entry: speed assumed for a perceived circulating car (its arc distance to the merge point / this = its time to reach it)
 # other cars (perceived by the car's own sensors, relative positions in base_link)
 sensor_range: 3.5            # m, perceived cars farther away are ignored (the all-way stop needs the other stop lines and the whole box in range: 3.1 m to the opposite stop point on minicity)
 sensor_fov: 2.1              # rad, full field of view centred on the heading

@@ -16,14 +16,17 @@
 Perceived cars are relative positions ``(x, y[, yaw])`` in base_link, as the car's own sensors
 would report them; the planner never looks at other cars' global state.
 """
+import functools
 import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from minicity_autonomy.package_paths import CONFIG_DIR
-from minicity_common.geometry import to_base_link
+from minicity_autonomy.missions import MISSION_KINDS, LaneRouter, Mission
+from minicity_common.geometry import to_base_link, wrap_angle
 from minicity_common.params import ParameterError, load_params_yaml
+from minicity_common.traffic_light import GREEN, YELLOW
 
 DEFAULT_PLANNER_PATH = CONFIG_DIR / "planner.yaml"
 ROLES = ("left", "right", "center")
@@ -34,6 +37,12 @@ STOP_LINE = "stop_line"
 WAITING_PERMISSION = "waiting_permission"
 BOX_OCCUPIED = "box_occupied"
 YIELD = "yield"
+RED_LIGHT = "red_light"
+YELLOW_LIGHT = "yellow_light"
+NO_LIGHT = "no_light"           # signalized intersection without a fresh light: hold (fail safe)
+EXIT_BLOCKED = "exit_blocked"   # no room on the exit lane beyond the box
+ROUNDABOUT_YIELD = "roundabout_yield"
+MISSION_COMPLETE = "mission_complete"
 CAR_AHEAD = "car_ahead"
 NO_ROUTE = "no_route"
 PERCEPTION = "perception"
@@ -50,6 +59,10 @@ class PlannerParams:
     route_mode: str = "scripted"
     route_turns: list = field(default_factory=lambda: ["left", "straight", "right"])
     route_horizon: int = 4
+    mission_kind: str = "endless"
+    mission_destinations: int = 3
+    mission_seed: int = 0
+    mission_margin: float = 0.8
     path_length: float = 2.0
     path_step: float = 0.05
     path_behind: float = 0.2
@@ -61,6 +74,7 @@ class PlannerParams:
     min_speed: float = 0.1
     curvature_preview: float = 0.8
     stop_decel: float = 0.4
+    yellow_decel: float = 0.5
     stop_lag: float = 0.45
     stop_line_margin: float = 0.45
     stop_tolerance: float = 0.06
@@ -74,6 +88,8 @@ class PlannerParams:
     timing_uncertainty: float = 0.5
     car_front_reach: float = 0.42
     track_timeout: float = 0.5
+    critical_gap: float = 8.0
+    circulating_speed: float = 0.3
     sensor_range: float = 3.5
     sensor_fov: float = 2.1
     car_length: float = 0.5
@@ -98,8 +114,16 @@ class PlannerParams:
                 if not (math.isfinite(value) and value >= 0):
                     raise ParameterError(f"{origin}: '{f.name}' must be a finite number >= 0, got {value!r}")
                 setattr(self, f.name, type(default)(value))
-        if self.route_mode not in ("scripted", "random"):
-            raise ParameterError(f"{origin}: 'route_mode' must be 'scripted' or 'random', got {self.route_mode!r}")
+        if self.route_mode not in ("scripted", "random", "mission"):
+            raise ParameterError(f"{origin}: 'route_mode' must be 'scripted', 'random' or 'mission', "
+                                 f"got {self.route_mode!r}")
+        if self.mission_kind not in MISSION_KINDS:
+            raise ParameterError(f"{origin}: 'mission_kind' must be one of {list(MISSION_KINDS)}, "
+                                 f"got {self.mission_kind!r}")
+        if self.mission_destinations < 1:
+            raise ParameterError(f"{origin}: 'mission_destinations' must be >= 1")
+        if self.yellow_decel <= 0 or self.stop_decel <= 0:
+            raise ParameterError(f"{origin}: 'stop_decel' and 'yellow_decel' must be > 0 m/s^2")
         if (not isinstance(self.route_turns, (list, tuple)) or not self.route_turns
                 or any(t not in ("left", "straight", "right") for t in self.route_turns)):
             raise ParameterError(f"{origin}: 'route_turns' must be a non-empty list of left/straight/right, "
@@ -132,6 +156,8 @@ class PlanOutput:
     intersection_id: str = None  # intersection whose box the car is in
     used_detection: bool = False
     lane_correction: float = 0.0  # m, lateral correction applied from the detected lines (+ left)
+    destination: tuple = None  # mission: (lane_id, s) the car drives to; None without a mission or when done
+    destinations_reached: int = 0  # mission: destinations reached so far
 
 
 # ------------------------------------------------------------------------------------------------
@@ -372,16 +398,30 @@ def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, latera
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _router(city_map) -> LaneRouter:
+    """One LaneRouter per map object, shared by every planner on it."""
+    return LaneRouter(city_map)
+
+
 # ------------------------------------------------------------------------------------------------
 # the planner
 # ------------------------------------------------------------------------------------------------
 class Planner:
     """Route + path + speed planner for one car over a :class:`minicity_common.map.CityMap`."""
 
-    def __init__(self, city_map, params: PlannerParams = None, rng: np.random.Generator = None, route=None):
+    def __init__(self, city_map, params: PlannerParams = None, rng: np.random.Generator = None, route=None,
+                 mission: Mission = None):
         self.map = city_map
         self.params = params or PlannerParams()
         self.rng = rng if rng is not None else np.random.default_rng()
+        p = self.params
+        if mission is None and p.route_mode == "mission":
+            seed = p.mission_seed if p.mission_seed > 0 else int(self.rng.integers(2 ** 63))
+            mission = Mission(city_map, p.mission_kind, p.mission_destinations, np.random.default_rng(seed),
+                              router=_router(city_map), margin=p.mission_margin)
+        self.mission = mission  # None: turns by route_mode (scripted or random)
+        self._last_on_lane = None   # (lane_id, s) of the previous plan, for arrivals
         self._turn_index = 0
         self.route = list(route) if route else []  # lane ids, route[0] = current lane
         self._cache_key = None
@@ -394,9 +434,14 @@ class Planner:
                                for k, a in enumerate(sorted(it.approaches, key=lambda a: it.arms[a.arm] % (2 * math.pi)))}
         self._approach_of_lane = {a.lane_id: (iid, a) for iid, it in city_map.intersections.items()
                                   for a in it.approaches}
+        self._entry_of_lane = {e.lane_id: (rb, e) for rb in city_map.roundabouts.values() for e in rb.entries}
+        self._yield = None      # state of the current roundabout entry approach
+        self._seen = []         # (t, [M,2] world xy) of the perceived cars over the last standing_time
 
     # ---- route -----------------------------------------------------------------------------
     def _next_lane(self, lane_id: str) -> str:
+        if self.mission is not None:
+            return self.mission.next_lane(lane_id)
         lane = self.map.lanes[lane_id]
         if not lane.successors:
             return None
@@ -432,8 +477,7 @@ class Planner:
             return self._loc_result
         self._loc_key = None
         if not self.route:
-            lane_id, _, _ = self.map.nearest_lane(x, y, yaw)
-            self.route = [lane_id]
+            self._start_route(x, y, yaw)
         self._extend_route()
         s, d = self.map.frenet(self.route[0], x, y)
         while len(self.route) > 1 and s > self.map.lanes[self.route[0]].length:
@@ -445,14 +489,41 @@ class Planner:
             s, d = s_next, d_next
         if abs(d) > self.map.lane_width * 2:
             # far off the planned lanes (teleported, drove off): plan again from the nearest lane
-            self.route = []
-            lane_id, _, _ = self.map.nearest_lane(x, y, yaw)
-            self.route = [lane_id]
+            lane_id = self._start_route(x, y, yaw)
             self._extend_route()
             s, d = self.map.frenet(lane_id, x, y)
             return s, d
         self._loc_key, self._loc_route, self._loc_result = key, list(self.route), (s, d)
         return s, d
+
+    def _start_route(self, x: float, y: float, yaw: float) -> str:
+        """Route from the lane nearest the pose (a mission plans from there to its destination)."""
+        lane_id, s, _ = self.map.nearest_lane(x, y, yaw)
+        self.route = [lane_id]
+        if self.mission is not None:
+            self.mission.replan(lane_id, s)
+        self._last_on_lane = None
+        return lane_id
+
+    def _mission_progress(self, t: float, s: float):
+        """Count an arrival when the car passes its destination point (on the destination lane,
+        coming from another lane or from before the point); the route already continues to the
+        next destination."""
+        dest = self.mission.current
+        here = (self.route[0], s)
+        last, self._last_on_lane = self._last_on_lane, here
+        if dest is None or here[0] != dest.lane_id or s < dest.s:
+            return
+        if last is not None and (last[0] != dest.lane_id or last[1] < dest.s):
+            self.mission.arrive(t)
+
+    def _distance_to_destination(self, s: float) -> float:
+        """m along the route to the last destination of a sequence (inf if not on the route yet)."""
+        dest = self.mission.current
+        if dest is None or not self.mission.is_last or dest.lane_id not in self.route:
+            return math.inf
+        k = self.route.index(dest.lane_id)
+        return sum(self.map.lanes[lid].length for lid in self.route[:k]) - s + dest.s
 
     def _route_polyline(self):
         """Concatenated centreline of the route lanes with stations from the start of route[0]."""
@@ -507,11 +578,12 @@ class Planner:
             return desired
         return max(min(desired, math.sqrt(p.max_lateral_accel / kappa)), p.min_turn_speed_ratio * desired)
 
-    def _stop_speed(self, distance: float) -> float:
+    def _stop_speed(self, distance: float, decel: float = None) -> float:
         """Highest speed from which the car still stops within ``distance``: it keeps going for
-        ``stop_lag`` (actuation delay and speed lag) before braking at ``stop_decel``:
-        v * lag + v^2 / (2 a) = d."""
-        a, lag, d = self.params.stop_decel, self.params.stop_lag, max(distance, 0.0)
+        ``stop_lag`` (actuation delay and speed lag) before braking at ``decel`` (default
+        ``stop_decel``): v * lag + v^2 / (2 a) = d."""
+        a = self.params.stop_decel if decel is None else decel
+        lag, d = self.params.stop_lag, max(distance, 0.0)
         return a * (math.sqrt(lag * lag + 2.0 * d / a) - lag)
 
     def _perceived_in_view(self, perceived_cars) -> np.ndarray:
@@ -702,6 +774,8 @@ class Planner:
         s, d = self._localize(x, y, yaw)
         if not self.route:
             return PlanOutput(None, 0.0, NO_ROUTE)
+        if self.mission is not None:
+            self._mission_progress(t, s)
         lane = self.map.lanes[self.route[0]]
         path, stations, in_box = self._map_path(s)
         iid_here = self.map.in_intersection(x, y)
@@ -733,17 +807,38 @@ class Planner:
         speed = self._turn_speed(path, stations, s, desired)
         reason = ""
         cars_bl = self._perceived_in_view(perceived_cars)
+        self._remember_seen(t, cars_bl, (x, y, yaw))
+        v_now = measured_speed if measured_speed is not None else speed
         dist_stop = self.map.distance_to_stop_line(lane.id, s) if lane.kind == "road" else math.inf
         if not p.ignore_traffic_rules and math.isfinite(dist_stop):
             stop_lane = self._stop_lane_ahead(lane.id)
             to_stop_point = dist_stop - p.stop_line_margin
-            hold = self._stop_line_hold(t, stop_lane, to_stop_point, (x, y, yaw), cars_bl, intersection_permission)
+            hold = self._stop_line_hold(t, stop_lane, to_stop_point, (x, y, yaw), cars_bl, intersection_permission,
+                                        light, v_now)
             if hold:
-                v_stop = self._stop_speed(to_stop_point) if to_stop_point > p.stop_tolerance else 0.0
+                decel = p.yellow_decel if hold in (RED_LIGHT, YELLOW_LIGHT) else p.stop_decel
+                v_stop = self._stop_speed(to_stop_point, decel) if to_stop_point > p.stop_tolerance else 0.0
                 if v_stop < speed:
                     speed, reason = v_stop, hold
         else:
             self._approach = None
+        entry = self._roundabout_entry_ahead(lane.id, s) if lane.kind == "road" else None
+        if not p.ignore_traffic_rules and entry is not None:
+            rb, rb_entry, dist_yield = entry
+            to_yield_point = dist_yield - p.stop_line_margin
+            hold = self._roundabout_hold(rb, rb_entry, to_yield_point, (x, y, yaw), cars_bl)
+            if hold:
+                v_stop = self._stop_speed(to_yield_point) if to_yield_point > p.stop_tolerance else 0.0
+                if v_stop < speed:
+                    speed, reason = v_stop, hold
+        else:
+            self._yield = None
+        if self.mission is not None:
+            to_end = self._distance_to_destination(s) if not self.mission.done else 0.0
+            if math.isfinite(to_end):
+                v_end = self._stop_speed(to_end) if to_end > p.stop_tolerance else 0.0
+                if v_end < speed:
+                    speed, reason = v_end, MISSION_COMPLETE
         if (p.collision_avoidance and p.perception_timeout > 0 and perception_stamp is not None
                 and not t - perception_stamp <= p.perception_timeout):
             speed, reason = 0.0, PERCEPTION
@@ -757,8 +852,13 @@ class Planner:
         elif reason and speed > 0:
             reason = reason  # slowing for it, not yet stopped
         next_turn = next((self.map.lanes[l].turn for l in self.route if self.map.lanes[l].turn), None)
+        dest, reached = None, 0
+        if self.mission is not None:
+            reached = len(self.mission.reached)
+            if self.mission.current is not None:
+                dest = (self.mission.current.lane_id, self.mission.current.s)
         return PlanOutput(path, float(speed), reason if speed == 0.0 else "", lane.id, float(s), float(d),
-                          list(self.route), next_turn, float(dist_stop), iid_here, used, correction)
+                          list(self.route), next_turn, float(dist_stop), iid_here, used, correction, dest, reached)
 
     def _stop_lane_ahead(self, lane_id: str) -> str:
         lane, seen = self.map.lanes[lane_id], set()
@@ -767,8 +867,13 @@ class Planner:
             lane = self.map.lanes[lane.successors[0]]
         return lane.id
 
-    def _stop_line_hold(self, t, approach_lane, to_stop_point, pose, cars_bl, permission) -> str:
-        """Why the car must (still) stop at the upcoming stop line, or '' if it may go."""
+    def _stop_line_hold(self, t, approach_lane, to_stop_point, pose, cars_bl, permission, light=None,
+                        v_now: float = 0.0) -> str:
+        """Why the car must (still) stop at the upcoming stop line, or '' if it may go.
+
+        Signalized intersections (``control: signal``) obey ``light``; the others the
+        intersection permission or, without one, the all-way stop. Whatever admits the car, it
+        does not enter the box while its exit lane has no room for it (:meth:`_exit_blocked`)."""
         p = self.params
         iid = self._approach_of_lane[approach_lane][0] if approach_lane in self._approach_of_lane else None
         if iid is None:
@@ -776,17 +881,21 @@ class Planner:
         if self._approach is None or self._approach["lane"] != approach_lane:
             self._approach = {"lane": approach_lane, "arrived": None, "committed": False, "waited": 0.0,
                               "dwell": p.stop_dwell + float(self.rng.uniform(0.0, p.stop_dwell_jitter)),
-                              "patience": float(self.rng.uniform(0.0, p.stop_max_wait))}
+                              "patience": float(self.rng.uniform(0.0, p.stop_max_wait)), "yellow": None}
             self._stop_tracks, self._own_track = {}, None
         state = self._approach
-        if state["committed"]:
+        if self._committed(state, to_stop_point):
             return ""
-        if to_stop_point < -p.stop_line_margin:
-            # the rear axle is past the stop line, the car is in the box (spawned there): do not stop
-            # inside it. A braking overshoot of a few cm past the stop point still holds the car.
-            state["committed"] = True
-            return ""
+        if self.map.intersections[iid].control == "signal":
+            hold = self._signal_hold(state, light, to_stop_point, v_now)
+            if not hold and self._exit_blocked(approach_lane, pose, cars_bl):
+                hold = EXIT_BLOCKED
+            if not hold:
+                state["committed"] = to_stop_point <= p.stop_tolerance or state["yellow"] == "go"
+            return hold
         if permission is True:
+            if self._exit_blocked(approach_lane, pose, cars_bl):
+                return EXIT_BLOCKED
             state["committed"] = to_stop_point <= p.stop_tolerance
             return ""
         if permission is False:
@@ -804,5 +913,159 @@ class Planner:
         blocked = self._all_way_stop(t, iid, approach_lane, pose, cars_bl)
         if blocked:
             return blocked
+        if self._exit_blocked(approach_lane, pose, cars_bl):
+            return EXIT_BLOCKED
         state["committed"] = True
         return ""
+
+    def _committed(self, state: dict, to_stop_point: float) -> bool:
+        """Has the car committed to this stop or yield line (it was admitted at the line, or its
+        rear axle is past the line: in the box or on the entry, e.g. spawned there, where it must
+        not stop)? A braking overshoot of a few cm past the stop point still holds the car."""
+        if to_stop_point < -self.params.stop_line_margin:
+            state["committed"] = True
+        return state["committed"]
+
+    # ---- traffic lights ----------------------------------------------------------------------------
+    def _can_stop(self, to_stop_point: float, v_now: float) -> bool:
+        """Can the car stop at the stop point from ``v_now`` braking at ``yellow_decel`` after
+        ``stop_lag``?"""
+        p = self.params
+        return self._stop_speed(to_stop_point + p.stop_tolerance, p.yellow_decel) >= v_now
+
+    def _signal_hold(self, state: dict, light, to_stop_point: float, v_now: float) -> str:
+        """Red: stop. Green: go. Yellow: stop if the car can stop comfortably before the line
+        (:meth:`_can_stop`, decided once when the car first sees this yellow), else go on. No
+        light (None: none received or gone stale): hold, the light may be dead."""
+        if light is None:
+            return NO_LIGHT
+        if light.colour != YELLOW:
+            state["yellow"] = None
+            return "" if light.colour == GREEN else RED_LIGHT
+        if state["yellow"] is None:
+            state["yellow"] = "stop" if self._can_stop(to_stop_point, max(v_now, 0.0)) else "go"
+        return YELLOW_LIGHT if state["yellow"] == "stop" else ""
+
+    # ---- room beyond the box -----------------------------------------------------------------------
+    def _remember_seen(self, t: float, cars_bl: np.ndarray, pose):
+        """Keep the world positions of the perceived cars over the last ``standing_time``."""
+        keep = t - self.params.standing_time - 0.5
+        self._seen = [(ts, xy) for ts, xy in self._seen if ts >= keep and ts < t]
+        self._seen.append((t, to_world(cars_bl, pose) if len(cars_bl) else np.zeros((0, 2))))
+
+    def _standing(self, t: float, xy) -> bool:
+        """Was a car perceived within ``standing_speed * standing_time`` of ``xy`` a
+        ``standing_time`` ago (or is the history too short to tell: then it may be standing)?"""
+        p = self.params
+        old = [(ts, pts) for ts, pts in self._seen if ts <= t - p.standing_time + 1e-9]
+        if not old:
+            return True
+        pts = old[-1][1]
+        return len(pts) > 0 and float(np.min(np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1]))) \
+            <= p.standing_speed * p.standing_time
+
+    def _exit_blocked(self, approach_lane: str, pose, cars_bl) -> bool:
+        """No room for the car on the lane beyond the box (no spill-back into the box).
+
+        From the car's own perception: the perceived cars on the route's exit lane and on the turn
+        lanes into it (heading along them). For each of them standing still (:meth:`_standing`)
+        the cars behind it and this car need ``car_length + min_gap`` each; if this car's rear
+        would then still be in the box, the exit is blocked. Moving cars are expected to drive
+        on; a standing queue beyond the sensor range is not seen."""
+        p = self.params
+        if approach_lane not in self.route or len(cars_bl) == 0:
+            return False
+        k = self.route.index(approach_lane)
+        if k + 2 >= len(self.route):
+            return False
+        exit_lane = self.map.lanes[self.route[k + 2]]
+        feeders = [self.map.lanes[lid] for lid in exit_lane.predecessors if self.map.lanes[lid].kind == "turn"]
+        t = self._seen[-1][0] if self._seen else 0.0
+        rear_overhang = max(p.car_length - p.car_front_reach, 0.0)
+        on_exit = []   # (station on the exit lane, standing), cars in the box get stations < 0
+        for x, y, yaw in self._cars_world(cars_bl, pose):
+            for lane, offset in [(exit_lane, 0.0)] + [(f, -f.length) for f in feeders]:
+                st, d = self.map.frenet(lane.id, x, y)
+                if not (-0.05 <= st <= lane.length + 0.05 and abs(d) <= p.corridor_half_width):
+                    continue
+                heading = self.map.pose_at(lane.id, st)[2]
+                if abs(wrap_angle(yaw - heading)) > math.pi / 4:
+                    continue
+                on_exit.append((st + offset, self._standing(t, (x, y))))
+                break
+        on_exit.sort()
+        pitch = p.car_length + p.min_gap
+        for rank, (st, standing) in enumerate(on_exit):
+            # this car's rear bumper if everyone closed up behind a standing car at st
+            if standing and st - rear_overhang - (rank + 1) * pitch < 0.0:
+                return True
+        return False
+
+    # ---- roundabouts -------------------------------------------------------------------------------
+    def _roundabout_entry_ahead(self, lane_id: str, s: float):
+        """(roundabout, entry, m to its yield line) if the road lanes ahead (single successors)
+        end at a roundabout entry, else None."""
+        lane, dist, seen = self.map.lanes[lane_id], self.map.lanes[lane_id].length - s, set()
+        while lane.id not in self._entry_of_lane:
+            if lane.kind != "road" or len(lane.successors) != 1 or lane.id in seen:
+                return None
+            seen.add(lane.id)
+            lane = self.map.lanes[lane.successors[0]]
+            dist += lane.length
+        rb, entry = self._entry_of_lane[lane.id]
+        return rb, entry, dist
+
+    def _roundabout_hold(self, rb, entry, to_yield_point: float, pose, cars_bl) -> str:
+        """Gap acceptance at a roundabout entry: ROUNDABOUT_YIELD while a perceived car on the
+        ring (or already past another entry's yield line) would reach this entry's merge point
+        within ``critical_gap`` at ``circulating_speed``, or its body still covers the merge point;
+        else '' (the car drives on without stopping). Once the car's front reaches the yield line
+        with a gap it is committed. Cars waiting at other yield lines are never waited for, and a
+        circulating car never yields to an entry: see docs/architecture.md for why no two entries
+        can deadlock."""
+        p = self.params
+        if self._yield is None or self._yield["lane"] != entry.lane_id:
+            self._yield = {"lane": entry.lane_id, "committed": False}
+        state = self._yield
+        if self._committed(state, to_yield_point):
+            return ""
+        if to_yield_point > p.sensor_range:
+            return ""
+        if self._gap_blocked(rb, entry, pose, cars_bl):
+            return ROUNDABOUT_YIELD
+        state["committed"] = to_yield_point <= p.stop_tolerance
+        return ""
+
+    def _gap_blocked(self, rb, entry, pose, cars_bl) -> bool:
+        p = self.params
+        cx, cy = float(rb.center[0]), float(rb.center[1])
+        circumference = 2.0 * math.pi * rb.radius
+
+        def angle_of(xy):
+            return math.atan2(float(xy[1]) - cy, float(xy[0]) - cx)
+
+        merge_angle = angle_of(self.map.lanes[entry.merge_lane].centerline[0])
+        reach = p.critical_gap * p.circulating_speed
+        covers = max(p.car_length - p.car_front_reach, 0.0) + p.min_gap
+        for x, y, yaw in self._cars_world(cars_bl, pose):
+            r = math.hypot(x - cx, y - cy)
+            if r > rb.arm_distance + self.map.lane_width:
+                continue
+            phi = angle_of((x, y))
+            if abs(r - rb.radius) <= self.map.lane_width / 2 and abs(wrap_angle(yaw - phi - math.pi / 2)) < math.pi / 3:
+                # on the ring and heading round it (where an exit leaves the ring the two overlap:
+                # a car there may still be circulating)
+                upstream = ((merge_angle - phi) % (2 * math.pi)) * rb.radius
+            else:
+                lane_id, s, d = self.map.nearest_lane(x, y, yaw)
+                lane = self.map.lanes[lane_id]
+                if lane.roundabout_id != rb.id or lane.kind != "entry" or lane_id == entry.entry_lane \
+                        or abs(d) > lane.width:
+                    continue   # leaving, not at this roundabout, or ahead of us on our own entry (followed)
+                # entering elsewhere: it joins the ring at its own merge point
+                other = next(e for e in rb.entries if e.entry_lane == lane_id)
+                its_merge = angle_of(self.map.lanes[other.merge_lane].centerline[0])
+                upstream = max(lane.length - s, 0.0) + ((merge_angle - its_merge) % (2 * math.pi)) * rb.radius
+            if upstream <= reach or circumference - upstream <= covers:
+                return True
+        return False
