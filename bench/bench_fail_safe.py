@@ -5,7 +5,7 @@
 * autonomy killed: SIGKILL of /car1/autonomy while the car cruises; latency = the first
   ``/car1/ackermann_cmd`` with speed 0 after the kill (the mux's watchdog on the stale autonomy
   input). car.launch respawns the node; the next repetition waits until the car cruises again.
-* intersection heartbeat lost: SIGKILL of /failure_detector (roslaunch respawns it); latency = the
+* intersection heartbeat lost: SIGKILL of /intersection/I0/failure_detector (roslaunch respawns it); latency = the
   car's autonomy node logging that it holds at the stop line (its intersection client's decision:
   heartbeat_timeout after the last beat it heard). Repeated after the detector is back and ready.
 """
@@ -40,7 +40,7 @@ def bench():
         intersection = session.launch("launch/intersection.launch", vehicles="[car1]")
         session.wait_for_topic("/car1/autonomy/cmd_raw", timeout=90)
         session.launch("launch/sil.launch", cars="[car1]", camera="false", seed=0)
-        session.wait_for_topic("/intersection/detector_status", timeout=90)
+        session.wait_for_topic("/intersection/I0/detector_status", timeout=90)
         rospy.init_node("bench_fail_safe", anonymous=True, disable_signals=True)
         cmds, logs = [], []
         rospy.Subscriber("/car1/ackermann_cmd", AckermannDriveStamped,

@@ -28,7 +28,7 @@ def bench():
     session = RosSession()
     try:
         session.launch("launch/intersection.launch", checkpoint=str(tmp / "speed.json"), vehicles="[fast,waiting]")
-        session.wait_for_topic("/intersection/signal_state", timeout=60)
+        session.wait_for_topic("/intersection/I0/signal_state", timeout=60)
         os.environ.update(ROS_MASTER_URI=session.uri, ROS_HOME=str(session.tmp))
         import rospy
         from geometry_msgs.msg import PoseStamped

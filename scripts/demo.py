@@ -33,7 +33,7 @@ class LiveStatus:
             rospy.init_node("demo_status", anonymous=True, disable_signals=True)
             self.rospy, self.t, self.p, self.warnings = rospy, 0.0, {}, 0
             rospy.Subscriber("/clock", Clock, lambda m: setattr(self, "t", m.clock.to_sec()), queue_size=1)
-            rospy.Subscriber("/intersection/failure_estimates", FailureEstimate,
+            rospy.Subscriber("/intersection/I0/failure_estimates", FailureEstimate,
                              lambda m: self.p.__setitem__(m.vehicle_id, (m.probability, m.unsafe)), queue_size=20)
             for car in ("car1", "car2"):
                 rospy.Subscriber(f"/{car}/intersection_warning", IntersectionWarning, self._on_warning, queue_size=5)
@@ -74,7 +74,7 @@ def main() -> int:
                            intersection={"model": args.model, "vehicles": "[car1,car2]"}, progress=LiveStatus())
     print()
     city = load_map("minicity")
-    session = score_session(bags[0], city, {"main": "/intersection/failure_estimates"})
+    session = score_session(bags[0], city, {"main": "/intersection/I0/failure_estimates"})
     acc = deployment_accuracy([session], "main")
     warned = sorted({w[1] for w in session.warnings if w[2]})
     timeline = plot_timeline(session, "main", out / "timeline.png", f"{detector.name}: car1 nominal, car2 {args.failure}")

@@ -9,7 +9,7 @@ with the clock:
 * "nominal" approaches on the perpendicular south_to_west at 0.3 m/s with the real
   IntersectionClient (autonomy.yaml parameters) wired as nodes/autonomy wires it: the real
   reservation service and release topic, its intersection_warning, the heartbeats
-  /intersection/signal_state and /intersection/detector_status. It moves only as the client
+  /intersection/I0/signal_state and /intersection/I0/detector_status. It moves only as the client
   allows (starting 4 m before its stop line): safety stop = stop now; permission False = stop at the stop line; None = all-way stop
   (1 s at the line); inside the box it drives on.
 
@@ -71,18 +71,18 @@ def run(session, args):
 
     city = load_map("minicity")
     launch = session.launch("launch/intersection.launch", checkpoint=args.detector, vehicles="[nominal,failing]")
-    session.wait_for_topic("/intersection/detector_status", timeout=60)
-    session.wait_for_topic("/intersection/signal_state", timeout=60)
+    session.wait_for_topic("/intersection/I0/detector_status", timeout=60)
+    session.wait_for_topic("/intersection/I0/signal_state", timeout=60)
     rospy.init_node("fault_scenario", anonymous=True, disable_signals=True)
     client = IntersectionClient(load_client_params())
-    rospy.Subscriber("/intersection/signal_state", SignalState,
+    rospy.Subscriber("/intersection/I0/signal_state", SignalState,
                      lambda m: client.on_heartbeat(rospy.get_time(), "reservations"), queue_size=1)
-    rospy.Subscriber("/intersection/detector_status", DiagnosticStatus, lambda m: client.on_heartbeat(
+    rospy.Subscriber("/intersection/I0/detector_status", DiagnosticStatus, lambda m: client.on_heartbeat(
         rospy.get_time(), "detector", m.level == DiagnosticStatus.OK), queue_size=1)
     rospy.Subscriber("/nominal/intersection_warning", IntersectionWarning,
                      lambda m: client.on_warning(rospy.get_time(), m.active), queue_size=5)
-    reserve = rospy.ServiceProxy("/intersection/request_reservation", RequestReservation)
-    release_pub = rospy.Publisher("/intersection/release", ReservationRelease, queue_size=5)
+    reserve = rospy.ServiceProxy("/intersection/I0/request_reservation", RequestReservation)
+    release_pub = rospy.Publisher("/intersection/I0/release", ReservationRelease, queue_size=5)
     pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=50) for v in ("nominal", "failing")}
     time.sleep(2.0)
 
@@ -166,7 +166,7 @@ def run(session, args):
         while time.time() < deadline:
             nodes = rosgraph.Master("/fault_check", master_uri=session.uri).getSystemState()
             publishers = {t for t, _ in nodes[0]}
-            if {"/intersection/signal_state", "/intersection/detector_status"} <= publishers:
+            if {"/intersection/I0/signal_state", "/intersection/I0/detector_status"} <= publishers:
                 registered = sorted(publishers)
                 break
             time.sleep(0.5)

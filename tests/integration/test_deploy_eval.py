@@ -7,7 +7,7 @@ import pytest
 
 from failure_injection.modes import MODES
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.xdist_group("live_sil")]
 
 
 def test_short_deploy_eval(tmp_path):
@@ -30,7 +30,7 @@ def test_short_deploy_eval(tmp_path):
     from minicity_experiments.deploy_eval import score_session
     from minicity_common.map import load_map
     bag = next(tmp_path.glob("deploy_speeding*.bag"))
-    session = score_session(bag, load_map("minicity"), {"lstm": "/intersection/failure_estimates"})
+    session = score_session(bag, load_map("minicity"), {"lstm": "/intersection/I0/failure_estimates"})
     assert session.modes == {"car1": "nominal", "car2": "speeding"}
     scored = [e for e in session.estimates["lstm"] if not e.excluded]
     assert {e.mode for e in scored if e.vehicle == "car2"} == {"speeding"}

@@ -25,11 +25,11 @@ def streamed(ros, rospy_node, speed_detector):
     threshold) has a 0.5 s NaN burst at 11 s; 'future' gets one pose stamped +3600 s at 2 s;
     'skewed' gets all-zero quaternions and a wrong frame; 'intruder' is not in the list."""
     proc = ros.launch("launch/intersection.launch", checkpoint=str(speed_detector), vehicles="[" + ",".join(CARS) + "]")
-    ros.wait_for_topic("/intersection/detector_status", timeout=60)
+    ros.wait_for_topic("/intersection/I0/detector_status", timeout=60)
     pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=100)
             for v in CARS + ("intruder",)}
-    estimates = TopicProbe("/intersection/failure_estimates", FailureEstimate, keep=100000)
-    status = TopicProbe("/intersection/detector_status", DiagnosticStatus, keep=100)
+    estimates = TopicProbe("/intersection/I0/failure_estimates", FailureEstimate, keep=100000)
+    status = TopicProbe("/intersection/I0/detector_status", DiagnosticStatus, keep=100)
     time.sleep(2.0)     # subscriptions connect
     t0 = rospy.get_time()
     for k in range(1400):

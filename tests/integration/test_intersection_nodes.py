@@ -20,8 +20,8 @@ pytestmark = pytest.mark.ros
 @pytest.fixture(scope="module")
 def intersection(ros, rospy_node, speed_detector):
     proc = ros.launch("launch/intersection.launch", checkpoint=str(speed_detector), vehicles="[fast,waiting,far]")
-    ros.wait_for_topic("/intersection/signal_state", timeout=60)
-    rospy.wait_for_service("/intersection/request_reservation", timeout=30)
+    ros.wait_for_topic("/intersection/I0/signal_state", timeout=60)
+    rospy.wait_for_service("/intersection/I0/request_reservation", timeout=30)
     yield ros
     ros.stop(proc)
 
@@ -30,7 +30,7 @@ def test_reservations_through_the_service(intersection):
     """Runs before any car is flagged (a flagged car blocks its approach's paths)."""
     city = load_map("minicity")
     a0, a1 = city.intersections["I0"].approaches[:2]
-    request = rospy.ServiceProxy("/intersection/request_reservation", RequestReservation)
+    request = rospy.ServiceProxy("/intersection/I0/request_reservation", RequestReservation)
     now = rospy.Time.now()
     unknown = request(vehicle_id="stranger", entry_lane=a0.lane_id, turn="straight", arrival_time=now, speed=0.3)
     assert not unknown.granted and "unknown" in unknown.reason
@@ -42,24 +42,24 @@ def test_reservations_through_the_service(intersection):
     later = request(vehicle_id="far", entry_lane=a1.lane_id, turn="straight",
                     arrival_time=now + rospy.Duration(25.0), speed=0.3)
     assert later.granted
-    assert "intersection_id: \"I0\"" in intersection.rostopic_echo("/intersection/signal_state")
-    state = TopicProbe("/intersection/signal_state", SignalState).wait(1, timeout=5)
+    assert "intersection_id: \"I0\"" in intersection.rostopic_echo("/intersection/I0/signal_state")
+    state = TopicProbe("/intersection/I0/signal_state", SignalState).wait(1, timeout=5)
     assert "waiting" in state.holders and len(state.approaches) == len(state.states) == 4
     # the car leaves the box and releases its grant with the real `rostopic pub`; `rostopic echo`
     # shows the release and the signal state drops the holder
     import threading
     echoed = {}
-    echo = threading.Thread(target=lambda: echoed.update(out=intersection.rostopic_echo("/intersection/release")))
+    echo = threading.Thread(target=lambda: echoed.update(out=intersection.rostopic_echo("/intersection/I0/release")))
     echo.start()
     time.sleep(1.5)
-    pub = intersection.run(["rostopic", "pub", "-1", "/intersection/release", "minicity_msgs/ReservationRelease",
+    pub = intersection.run(["rostopic", "pub", "-1", "/intersection/I0/release", "minicity_msgs/ReservationRelease",
                             f"{{vehicle_id: waiting, reservation_id: {first.reservation_id}}}"], timeout=30)
     assert pub.returncode == 0, pub.stderr
     echo.join(timeout=30)
     assert "vehicle_id: \"waiting\"" in echoed.get("out", ""), echoed
     deadline = time.time() + 5
     while "waiting" in state.holders and time.time() < deadline:
-        state = TopicProbe("/intersection/signal_state", SignalState).wait(1, timeout=5)
+        state = TopicProbe("/intersection/I0/signal_state", SignalState).wait(1, timeout=5)
     assert "waiting" not in state.holders
 
 
@@ -73,11 +73,11 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
     assert city.entrance_zone_of(*waiting[:2]) is not None and city.entrance_zone_of(*far[:2]) is None
     pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=100)
             for v in ("fast", "waiting", "far")}
-    estimates = TopicProbe("/intersection/failure_estimates", FailureEstimate, keep=10000)
+    estimates = TopicProbe("/intersection/I0/failure_estimates", FailureEstimate, keep=10000)
     warned = TopicProbe("/waiting/intersection_warning", IntersectionWarning)
     not_warned = TopicProbe("/far/intersection_warning", IntersectionWarning)
     echoes = [(intersection.popen(["rostopic", "echo", "-n", "1", topic], name="echo"), expected) for topic, expected in
-              (("/waiting/intersection_warning", "active: True"), ("/intersection/failure_estimates", "window_length: 20"))]
+              (("/waiting/intersection_warning", "active: True"), ("/intersection/I0/failure_estimates", "window_length: 20"))]
     time.sleep(3.0)   # discovery of the new mocap topics (every 2 s)
     t0 = rospy.get_time()
     first_estimate = None

@@ -11,9 +11,9 @@ EXPECTED = {
     "sil.launch": {"/minicity_sim", "/camera_sim"},
     "car.launch": {"/car1/failure_manager", "/car1/lane_detector", "/car1/autonomy", "/car1/noisy_driver",
                    "/car1/command_mux"},
-    "intersection.launch": {"/failure_detector", "/reservation_manager"},   # with vehicles:=[car1] (required)
+    "intersection.launch": {"/intersection/I0/failure_detector", "/intersection/I0/reservation_manager"},   # with vehicles:=[car1] (required)
     "record.launch": {"/recorder"},
-    "minicity_sil.launch": {"/minicity_sim", "/car1/autonomy", "/car2/command_mux", "/failure_detector"},
+    "minicity_sil.launch": {"/minicity_sim", "/car1/autonomy", "/car2/command_mux", "/intersection/I0/failure_detector"},
 }
 
 
@@ -40,7 +40,7 @@ def test_hardware_car_remaps_to_the_real_driver_topics():
 def test_rviz_config_shows_the_detector_markers():
     cfg = yaml.safe_load((ROOT / "launch" / "minicity.rviz").read_text())
     topics = {d.get("Marker Topic") or d.get("Topic") for d in cfg["Visualization Manager"]["Displays"]}
-    assert "/intersection/markers" in topics and "/car1/plan/path" in topics
+    assert "/intersection/I0/markers" in topics and "/car1/plan/path" in topics
 
 
 def test_real_car_has_failure_injection_off_unless_allowed():

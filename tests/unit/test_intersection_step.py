@@ -34,7 +34,8 @@ CITY = load_map("minicity")
 
 
 def make_step(vehicles=("a", "b"), city_map=CITY, **overrides):
-    params = load_detector_params(**{"absent_hold_ticks": 20, **overrides})
+    # the stub's "unsafe" cars drive at y > 50 m, far from the box: no watch radius unless a test sets one
+    params = load_detector_params(**{"absent_hold_ticks": 20, "watch_radius_m": 0.0, **overrides})
     return DetectorStep.from_params(StubDetector(), params, vehicles, city_map)
 
 

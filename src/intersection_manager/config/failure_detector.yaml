@@ -58,7 +58,15 @@ stopped_travel_m: 0.1
 # standing ticks: a car that is not moving endangers nobody, and a flagged car gets no reservation,
 # so a false flag on a waiting car would hold it for ever [ticks]. Default 20 (10 s at 2 Hz); 0 = never.
 standing_clear_ticks: 20
-# Intersection whose entrance zones define who gets warnings (map intersection id; null = any). Default I0.
+# Only poses within this distance of the intersection's own box are watched (windows, estimates,
+# warnings); a car farther away belongs to another intersection computer. Keep it at least the
+# entrance length plus the 10 s a window needs to fill (3 m at 0.3 m/s), so a car's window is full
+# when it reaches the entrance zone [m]. Default 5.0 (the whole figure-eight: at most 4.4 m from I0);
+# 0 = every pose, wherever the car is.
+watch_radius_m: 5.0
+# Intersection of the map this detector serves: its box (watch radius, threat distance, near box)
+# and its entrance zones (who gets warnings); null = any. Default I0. intersection.launch sets it,
+# and the node refuses an id that is not an intersection of map_name.
 intersection_id: I0
 # Map name given to minicity_common.map.load_map. Default minicity.
 map_name: minicity
@@ -72,10 +80,11 @@ mocap_topic_template: /vrpn_client_node/{car}/pose
 # After a new 2 Hz sample, wait this long for the other cars' poses of the same mocap frame before
 # the batched inference [s]. Default 0.002.
 batch_window: 0.002
-# Topic of the failure estimates. Default /intersection/failure_estimates.
-estimates_topic: /intersection/failure_estimates
+# Topic of the failure estimates; relative names resolve in the node's namespace, which
+# intersection.launch sets to /intersection/<id>/. Default failure_estimates.
+estimates_topic: failure_estimates
 # Send intersection warnings to the cars (false: a second detector evaluated side by side). Default true.
 send_warnings: true
-# Rate of the detector heartbeat /intersection/detector_status (diagnostic_msgs/DiagnosticStatus),
+# Rate of the detector heartbeat /intersection/<id>/detector_status (diagnostic_msgs/DiagnosticStatus),
 # published by the inference thread [Hz]. Default 2.0.
 heartbeat_rate: 2.0

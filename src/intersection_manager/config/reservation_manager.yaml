@@ -34,10 +34,18 @@ request_memory_s: 5.0
 known_vehicles: []
 
 # ---- node only (nodes/reservation_manager) -------------------------------------------------------
+# The node runs the controller the map's `control` of its intersection selects: the reservations
+# above (control reservation) or the fixed-time light of the map's signal_plan (control signal;
+# the plan inline in the map or in the per-intersection yaml the map names).
 # Map name given to minicity_common.map.load_map. Default minicity.
 map: minicity
-# Intersection of the map this manager serves. Default I0.
+# Intersection of the map this node serves (refused, naming this parameter and the map, if the map
+# has no such intersection). Default I0.
 intersection_id: I0
-# Rate of /intersection/signal_state (latched; display and the reservation side of the intersection
-# heartbeat) [Hz]. Default 2.0.
+# Rate of /intersection/<id>/signal_state (latched; the light or the reservation display, and this
+# node's part of the intersection heartbeat) [Hz]. Default 2.0.
 signal_rate: 2.0
+# Control signal: the plan is refused unless every yellow + all_red before a conflicting phase lets
+# a car at this speed clear the box's longest turn path (path + vehicle_length_m) [m/s].
+# Default 0.225 (the slowest nominal turn speed: 0.75 x 0.3 m/s); 0 = not checked.
+clearance_speed_mps: 0.225

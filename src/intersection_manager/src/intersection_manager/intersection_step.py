@@ -1,14 +1,19 @@
 """The intersection computer's step, shared by its two ROS nodes and the batch SIL.
 
-new mocap samples -> windows -> estimates -> flags -> warnings -> reservations:
+new mocap samples -> windows -> estimates -> flags -> warnings -> reservations or the light:
 
 * :class:`DetectorStep` (``nodes/failure_detector``): :meth:`DetectorStep.add_pose` validates one
   mocap pose (watched vehicle, frame, finite values, unit quaternion, stamp not in the future nor
-  too old against the clock) and feeds the vehicle's window; :meth:`DetectorStep.tick` runs one
-  batched inference and returns estimates, hysteretic flags and warnings;
-  :meth:`DetectorStep.status` is the detector's heartbeat content.
-* :class:`ReservationStep` (``nodes/reservation_manager``): requests, releases, the flag/clear
-  handling of each estimate and the signal state.
+  too old against the clock; a pose farther than ``watch_radius_m`` from the intersection's own
+  box is ignored) and feeds the vehicle's window; :meth:`DetectorStep.tick` runs one batched
+  inference and returns estimates, hysteretic flags and warnings (only to cars in the
+  intersection's own entrance zones); :meth:`DetectorStep.status` is the detector's heartbeat content.
+* the controller of ``nodes/reservation_manager``, chosen by the map's ``control`` of the
+  intersection (:func:`controller_for`): :class:`ReservationStep` (control ``reservation``:
+  requests, releases, the flag/clear handling of each estimate and the display state) or
+  :class:`SignalControllerStep` (control ``signal``: the fixed-time light of the map's plan,
+  :class:`intersection_manager.signal_plan.FixedTimeSignal`). Both return a :class:`Signal`
+  from ``tick(now)``, the content of SignalState.
 * :class:`IntersectionStep` (the batch SIL): both, fed the same inputs the nodes get (noisy mocap
   poses with their stamps, the clock's now).
 
@@ -26,8 +31,13 @@ from intersection_manager.online import DEFAULT_CONFIG as DETECTOR_CONFIG
 from intersection_manager.online import OnlineDetector, OnlineDetectorParams
 from intersection_manager.reservations import DEFAULT_CONFIG as RESERVATION_CONFIG
 from intersection_manager.reservations import ReservationManager, ReservationParams
+from intersection_manager.signal_plan import FixedTimeSignal, clearance_time_s
 from minicity_common.geometry import quaternion_from_yaw, yaw_from_quaternion
+from minicity_common.map import CONTROL_MODES
 from minicity_common.params import load_params_yaml
+from minicity_common.traffic_light import ApproachLight
+
+SIGNAL, RESERVATION = "signal", "reservation"     # the map's control modes of an intersection
 
 
 # ------------------------------------------------------------------------------------------------
@@ -45,7 +55,7 @@ class FailureDetectorNodeParams(OnlineDetectorParams):
     vehicles: list = field(default_factory=list)
     mocap_topic_template: str = "/vrpn_client_node/{car}/pose"
     batch_window: float = 0.002
-    estimates_topic: str = "/intersection/failure_estimates"
+    estimates_topic: str = "failure_estimates"
     send_warnings: bool = True
     heartbeat_rate: float = 2.0
 
@@ -87,6 +97,7 @@ class ReservationNodeParams(ReservationParams):
     map: str = "minicity"
     intersection_id: str = "I0"
     signal_rate: float = 2.0
+    clearance_speed_mps: float = 0.225
 
     def validate(self, source: str = "reservation parameters") -> None:
         super().validate(source)
@@ -94,6 +105,9 @@ class ReservationNodeParams(ReservationParams):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"{source}: {name}={getattr(self, name)!r} must be a non-empty string")
         _require_positive(source, "signal_rate", self.signal_rate)
+        val = self.clearance_speed_mps
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) or val < 0:
+            raise ValueError(f"{source}: clearance_speed_mps={val!r} must be a number >= 0 (0: not checked)")
 
     @property
     def reservation_params(self) -> ReservationParams:
@@ -101,6 +115,13 @@ class ReservationNodeParams(ReservationParams):
 
 
 RESERVATION_NODE_KEYS = _node_only_keys(ReservationNodeParams, ReservationParams)
+
+
+def check_intersection(city_map, intersection_id, parameter: str = "intersection_id") -> None:
+    """KeyError naming the parameter and the map unless ``intersection_id`` is an intersection of it."""
+    if intersection_id not in city_map.intersections:
+        raise KeyError(f"{parameter}={intersection_id!r} is not an intersection of map {city_map.name!r} "
+                       f"({city_map.source or 'no file'}); its intersections: {', '.join(city_map.intersections)}")
 
 
 def load_detector_params(path=DETECTOR_CONFIG, **overrides) -> OnlineDetectorParams:
@@ -171,20 +192,25 @@ class DetectorStatus:
 class DetectorStep:
     """The failure detector node's step: validated poses in, estimates/flags/warnings out."""
 
-    def __init__(self, online: OnlineDetector, vehicles, frame_id: str = "world", quaternion_tolerance: float = 0.01):
+    def __init__(self, online: OnlineDetector, vehicles, frame_id: str = "world", quaternion_tolerance: float = 0.01,
+                 watch_radius_m: float = 0.0):
         self.online = online
         self.vehicles = tuple(str(v) for v in vehicles)
         if not self.vehicles:
             raise ValueError("DetectorStep: give the list of vehicles to watch (the session's cars)")
         self.frame_id = str(frame_id)
         self.quaternion_tolerance = float(quaternion_tolerance)
+        self.watch_radius_m = float(watch_radius_m)
+        if self.watch_radius_m > 0 and online.city_map is None:
+            raise ValueError("DetectorStep: watch_radius_m > 0 needs the detector's city_map (its box)")
         self._samples: dict[str, int] = {}
         self.ignored: dict[str, int] = {}     # poses of vehicles outside the list, by vehicle
+        self.out_of_range: dict[str, int] = {}   # poses farther than watch_radius_m from the box, by vehicle
 
     @classmethod
     def from_params(cls, detector, params: OnlineDetectorParams, vehicles, city_map=None) -> "DetectorStep":
         return cls(OnlineDetector.from_params(detector, params, city_map), vehicles, params.frame_id,
-                   params.quaternion_tolerance)
+                   params.quaternion_tolerance, params.watch_radius_m if city_map is not None else 0.0)
 
     def check(self, pose: MocapPose) -> str:
         """'' for a usable pose, else the reason it is dropped."""
@@ -211,6 +237,10 @@ class DetectorStep:
         if reason:
             self.online.track(vid).buffer.dropped[reason] += 1
             return PoseVerdict(False, reason=reason)
+        if self.watch_radius_m > 0 and not self.online.near_box([[pose.x, pose.y]], self.watch_radius_m)[0]:
+            # another intersection's car: not an error, so not counted as a drop of a bad pose
+            self.out_of_range[vid] = self.out_of_range.get(vid, 0) + 1
+            return PoseVerdict(False, reason="out_of_range")
         yaw = float(yaw_from_quaternion(pose.qx, pose.qy, pose.qz, pose.qw))
         before = self.online.track(vid).buffer.dropped.copy()
         if not self.online.push(vid, pose.stamp, pose.x, pose.y, yaw, now=now):
@@ -252,13 +282,22 @@ class EstimateOutcome:
 
 @dataclass
 class Signal:
-    states: dict               # lane id -> reservations.SignalState
+    """What SignalState carries: per approach lane id its state (reservations: ``red`` | ``green``
+    | ``warning``; signal: ``red`` | ``yellow`` | ``green``) and s to its next change (inf: no timed
+    change), the vehicles holding a grant and the flagged ones."""
+
+    control: str               # SIGNAL | RESERVATION
+    states: dict               # approach lane id -> state string
+    time_to_change: dict       # approach lane id -> s
     holders: list
     flagged: list
 
 
 class ReservationStep:
-    """The reservation manager node's step: requests, releases, estimates, signal state."""
+    """The reservation manager node's step under control ``reservation``: requests, releases,
+    estimates, display state."""
+
+    control = RESERVATION
 
     def __init__(self, manager: ReservationManager):
         self.manager = manager
@@ -282,20 +321,82 @@ class ReservationStep:
     def tick(self, now: float) -> Signal:
         m = self.manager
         m.tick(now)
-        return Signal(m.signal_state(now), sorted({r.vehicle_id for r in m.reservations.values()}), sorted(m.unsafe))
+        states = m.signal_state(now)
+        return Signal(RESERVATION, {lane: st.state for lane, st in states.items()}, dict.fromkeys(states, math.inf),
+                      sorted({r.vehicle_id for r in m.reservations.values()}), sorted(m.unsafe))
+
+
+class SignalControllerStep:
+    """The same node's step under control ``signal``: the fixed-time light of the intersection's
+    plan (from the map, inline or in the per-intersection yaml the map names), on the clock the
+    caller passes (ROS time). Warnings are the detector's and independent of the light; flags are
+    only shown (``Signal.flagged``): a light cannot hold one car, the warned cars stop themselves."""
+
+    control = SIGNAL
+
+    def __init__(self, signal: FixedTimeSignal, unsafe_horizon_s: float = 10.0):
+        self.signal = signal
+        self.unsafe_horizon_s = float(unsafe_horizon_s)
+        self._flagged: dict[str, float] = {}      # vehicle -> t of the last unsafe estimate
+
+    @classmethod
+    def from_map(cls, city_map, intersection_id: str, clearance_speed_mps: float = 0.0,
+                 vehicle_length_m: float = 0.5, unsafe_horizon_s: float = 10.0) -> "SignalControllerStep":
+        """The light of a map intersection's plan. ``clearance_speed_mps`` > 0: refuse a plan whose
+        yellow + all-red before a conflicting phase is shorter than a car at that speed needs to
+        clear the box's longest path (:func:`~intersection_manager.signal_plan.clearance_time_s`)."""
+        check_intersection(city_map, intersection_id)
+        clearance = (clearance_time_s(city_map, intersection_id, clearance_speed_mps, vehicle_length_m)
+                     if clearance_speed_mps > 0 else 0.0)
+        return cls(FixedTimeSignal.from_map(city_map, intersection_id, min_clearance_s=clearance), unsafe_horizon_s)
+
+    def lights(self, now: float) -> dict:
+        """Approach lane id -> :class:`minicity_common.traffic_light.ApproachLight` at ``now`` (s)."""
+        return {lane: ApproachLight(st.colour, st.time_to_change_s, float(now))
+                for lane, st in self.signal.state(now).items()}
+
+    def on_estimate(self, vehicle_id: str, unsafe: bool, position, now: float) -> EstimateOutcome:
+        if unsafe:
+            self._flagged[vehicle_id] = float(now)
+            return EstimateOutcome([])
+        return EstimateOutcome([], self._flagged.pop(vehicle_id, None) is not None)
+
+    def tick(self, now: float) -> Signal:
+        for vid in [v for v, t in self._flagged.items() if now - t > self.unsafe_horizon_s]:
+            del self._flagged[vid]
+        state = self.signal.state(now)
+        return Signal(SIGNAL, {lane: st.colour for lane, st in state.items()},
+                      {lane: st.time_to_change_s for lane, st in state.items()}, [], sorted(self._flagged))
+
+
+def controller_for(city_map, intersection_id: str, params: ReservationParams | None = None,
+                   clearance_speed_mps: float = 0.0, known_vehicles=()):
+    """The controller the map's ``control`` of the intersection selects: a
+    :class:`SignalControllerStep` (``signal``) or a :class:`ReservationStep` (``reservation``)."""
+    check_intersection(city_map, intersection_id)
+    params = params or ReservationParams()
+    control = city_map.intersections[intersection_id].control
+    if control == SIGNAL:
+        return SignalControllerStep.from_map(city_map, intersection_id, clearance_speed_mps, params.vehicle_length_m,
+                                             params.unsafe_horizon_s)
+    if control != RESERVATION:
+        raise ValueError(f"map {city_map.name!r}: intersection {intersection_id!r} has control {control!r}, "
+                         f"not one of {CONTROL_MODES}")
+    return ReservationStep(ReservationManager(city_map, intersection_id, params, known_vehicles))
 
 
 # ------------------------------------------------------------------------------------------------
 # both, in one process (batch SIL)
 # ------------------------------------------------------------------------------------------------
 class IntersectionStep:
-    """The whole intersection computer for the batch SIL: the nodes' steps wired as ROS wires them.
+    """One whole intersection computer for the batch SIL: the nodes' steps wired as ROS wires them.
 
-    ``flags_to_reservations`` False: estimates do not reach the reservation manager (the batch's
-    ``warnings=False``: the detector only observes).
+    ``reservations``: the controller (:class:`ReservationStep` or :class:`SignalControllerStep`,
+    see :func:`controller_for`), or None. ``flags_to_reservations`` False: estimates do not reach
+    the controller (the batch's ``warnings=False``: the detector only observes).
     """
 
-    def __init__(self, detector: DetectorStep | None, reservations: ReservationStep | None,
+    def __init__(self, detector: DetectorStep | None, reservations: ReservationStep | SignalControllerStep | None,
                  flags_to_reservations: bool = True):
         self.detector = detector
         self.reservations = reservations

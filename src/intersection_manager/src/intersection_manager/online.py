@@ -19,9 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from intersection_manager.windows import PoseWindowBuffer
+from minicity_common.map import points_in_polygon
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "failure_detector.yaml"
+BOX_SAMPLE_M = 0.01     # m, sampling of the box boundary for distances to it
 
 
 @dataclass
@@ -50,12 +54,14 @@ class OnlineDetectorParams:
     max_age_s: float = 2.0
     frame_id: str = "world"
     quaternion_tolerance: float = 0.01
+    watch_radius_m: float = 5.0
 
     def validate(self, source: str = "failure detector parameters") -> None:
         def bad(name, why):
             raise ValueError(f"{source}: {name}={getattr(self, name)!r} {why}")
         for name in ("threshold", "rate_hz", "max_gap_s", "stale_s", "forget_s", "stopped_s",
-                     "stopped_travel_m", "bridge_gap_s", "future_tolerance_s", "max_age_s", "quaternion_tolerance"):
+                     "stopped_travel_m", "bridge_gap_s", "future_tolerance_s", "max_age_s", "quaternion_tolerance",
+                     "watch_radius_m"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
                 bad(name, "must be a finite number")
@@ -63,6 +69,8 @@ class OnlineDetectorParams:
                      "max_age_s", "quaternion_tolerance"):
             if getattr(self, name) <= 0:
                 bad(name, "must be > 0")
+        if self.watch_radius_m < 0:
+            bad("watch_radius_m", "must be >= 0 m (0: every pose, wherever the car is)")
         if self.bridge_gap_s < self.max_gap_s:
             bad("bridge_gap_s", f"must be >= max_gap_s ({self.max_gap_s} s)")
         if not 0.0 <= self.threshold <= 1.0:
@@ -175,6 +183,7 @@ class OnlineDetector:
         self._tracks: dict[str, _Track] = {}
         self._flags: dict[str, _Flag] = {}
         self._warned: set = set()
+        self._box_index = None
         self.n_inference_calls = 0
 
     @classmethod
@@ -299,8 +308,31 @@ class OnlineDetector:
                 out.add(vid)                        # position unknown: treat as a threat
                 continue
             xy = np.array([[float(pos[0]), float(pos[1])]])
-            if np.all(np.isfinite(xy)) and self.city_map.near_intersection_many(xy, self.params.threat_distance_m)[0]:
+            if np.all(np.isfinite(xy)) and self.near_box(xy, self.params.threat_distance_m)[0]:
                 out.add(vid)
+        return out
+
+    def near_box(self, xy, margin_m: float) -> np.ndarray:
+        """bool[N]: is each point [N,2] (world m) within ``margin_m`` of this detector's intersection
+        box (inside counts; to within half of BOX_SAMPLE_M; intersection_id None: of any
+        intersection box). Needs city_map. Called for every mocap pose: a KD-tree of the sampled
+        boundary, the polygon test only for points inside the bounding square but beyond the margin."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        if self.intersection_id is None:
+            return self.city_map.near_intersection_many(xy, margin_m)
+        if self._box_index is None:
+            box = self.city_map.intersections[self.intersection_id].box
+            ring = np.vstack([box, box[:1]])
+            seg = np.hypot(*np.diff(ring, axis=0).T)
+            s = np.concatenate([[0.0], np.cumsum(seg)])
+            st = np.linspace(0.0, s[-1], int(np.ceil(s[-1] / BOX_SAMPLE_M)) + 1)
+            boundary = np.column_stack([np.interp(st, s, ring[:, 0]), np.interp(st, s, ring[:, 1])])
+            self._box_index = (box, cKDTree(boundary), box.min(axis=0), box.max(axis=0))
+        box, tree, lo, hi = self._box_index
+        out = tree.query(xy)[0] <= margin_m
+        cand = ~out & np.all((xy >= lo) & (xy <= hi), axis=1)
+        if np.any(cand):
+            out[cand] = points_in_polygon(xy[cand], box)
         return out
 
     def _frozen(self, estimate) -> str:
@@ -325,8 +357,7 @@ class OnlineDetector:
         track = self._tracks.get(vehicle_id)
         if self.city_map is None or track is None or track.pose is None or self.params.hold_near_box_m <= 0:
             return False
-        xy = np.array([track.pose[:2]], float)
-        return bool(self.city_map.near_intersection_many(xy, self.params.hold_near_box_m)[0])
+        return bool(self.near_box([track.pose[:2]], self.params.hold_near_box_m)[0])
 
     @property
     def flagged(self) -> dict:

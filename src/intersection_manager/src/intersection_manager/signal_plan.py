@@ -22,7 +22,8 @@ from itertools import combinations
 
 from scipy.spatial import cKDTree
 
-RED, YELLOW, GREEN = "red", "yellow", "green"
+from minicity_common.traffic_light import GREEN, RED, YELLOW
+
 MIN_SEPARATION_M = 0.30   # m: a 0.25 m wide car plus 5 cm; the two lanes of a road are 0.36 m apart
 
 

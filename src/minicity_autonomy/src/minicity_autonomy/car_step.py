@@ -8,10 +8,13 @@ Called by the autonomy node (messages converted to plain values) and by the batc
 * ``on_perceived(stamp, cars)``: each report of the car's own obstacle sensor (base_link at its
   stamp) -> :class:`minicity_autonomy.perceived.PerceivedCars` (placed with the pose at its
   stamp, motion-compensated to the planning time, too old = stop);
-* ``on_lanes(detection)``: the lane detection; ``on_warning(t, active)``: intersection warnings;
+* ``on_lanes(detection)``: the lane detection; ``on_warning(t, active, intersection_id)``:
+  intersection warnings; ``client.on_signal`` / ``client.on_heartbeat``: each intersection
+  computer's signal_state (light, control mode) and detector_status;
 * ``configure(failure)``: the car's failure status (an ActiveFailure, or None = nominal);
-* ``step(now, reserve)``: intersection client (reservation request -> ``reserve`` -> reply,
-  release) -> planner -> controller, or the synthetic reckless driver of failure injection ->
+* ``step(now, reserve)``: intersection client of the intersection the route approaches
+  (reservation request -> ``reserve`` -> reply, release; the fresh light of the car's approach)
+  -> planner -> controller, or the synthetic reckless driver of failure injection ->
   :class:`CarOutput` (raw command, safety stop, plan and status, request and release).
 
 Downstream the pieces are the same in both: the noisy driver
@@ -96,8 +99,11 @@ class CarOutput:
     safety_stop: bool              # safety/stop to the mux: warned and not in the box
     plan: PlanOutput
     status: str                    # plan/status: the stop reason or "driving"
-    request: object = None         # the reservation Request sent this tick, or None
+    request: object = None         # the reservation Request sent this tick (its intersection_id: to whom), or None
     release: int = None            # reservation id released this tick, or None
+    release_intersection: str = None   # the intersection that granted the released reservation
+    intersection_id: str = None    # the intersection the car talks to (its route's next box), or None
+    light: object = None           # the ApproachLight given to the planner, or None
 
 
 class CarStep:
@@ -120,7 +126,7 @@ class CarStep:
         """Apply a failure status (:class:`failure_injection.injection.ActiveFailure`; None =
         nominal): planner flags and speed, controller gains, the synthetic reckless driver of the
         manual mode (only with ``synthetic_manual_driver``; on a real car a person drives through
-        the mux's teleop input). The route is kept."""
+        the mux's teleop input). The route and the mission are kept."""
         base_planner, base_controller = self.params.planner, self.params.controller
         planner_kw, controller_kw, reckless = {}, {}, None
         if failure is not None:
@@ -132,7 +138,8 @@ class CarStep:
             if self.params.synthetic_manual_driver:
                 reckless = failure.make_reckless_driver(self.rng, base_controller.wheelbase,
                                                         self.params.limits.max_steering_angle)
-        planner = Planner(self.map, replace(base_planner, **planner_kw), self.rng, route=self.planner.route)
+        planner = Planner(self.map, replace(base_planner, **planner_kw), self.rng, route=self.planner.route,
+                          mission=self.planner.mission)
         controller = Controller(replace(base_controller, **controller_kw), self.params.limits)
         self.planner, self.controller, self.reckless, self.failure = planner, controller, reckless, failure
 
@@ -160,32 +167,52 @@ class CarStep:
     def on_lanes(self, detection):
         self.lanes = detection
 
-    def on_warning(self, t: float, active: bool):
-        self.client.on_warning(t, active)
+    def on_warning(self, t: float, active: bool, intersection_id: str = None):
+        self.client.on_warning(t, active, intersection_id)
 
     # ---- one tick -----------------------------------------------------------------------------
+    def next_intersection(self):
+        """(intersection id, approach lane id) of the box the last plan's route approaches next;
+        (the box's id, None) while the car is in a box; (None, None) with no box on the route ahead."""
+        plan = self.plan
+        if plan is None:
+            return None, None
+        if plan.intersection_id is not None:
+            return plan.intersection_id, None
+        for k, lane_id in enumerate(plan.route):
+            lane = self.map.lanes[lane_id]
+            if lane.kind == "turn" and lane.intersection_id is not None:
+                return lane.intersection_id, plan.route[k - 1] if k > 0 else None
+        return None, None
+
     def _talk_to_intersection(self, now: float, reserve):
+        """The intersection client's tick with the intersection the route approaches: (request sent,
+        (released id, to which intersection), that intersection, the light of the approach)."""
         client = self.client
-        request = client.step(now, self.plan, self.planner.params.desired_speed)
-        release, client.to_release = client.to_release, None
+        iid, approach = self.next_intersection()
+        request = client.step(now, self.plan, self.planner.params.desired_speed, iid, approach)
+        release = (client.to_release, client.to_release_intersection)
+        client.to_release = client.to_release_intersection = None
         if request is not None:
             reply = reserve(request) if reserve is not None else None
             if reply is None:
-                client.on_unavailable()
+                client.on_unavailable(request.intersection_id)
             else:
                 client.on_reply(request, *reply)
-        return request, release
+        return request, release, iid, client.light(now, approach, iid)
 
     def step(self, now: float, reserve=None) -> CarOutput:
         """Plan and control at ``now`` (s). ``reserve(request)`` -> (granted, reservation_id,
-        valid_until s) or None when no intersection manager answers (all-way stop)."""
-        request, release = self._talk_to_intersection(now, reserve)
+        valid_until s) or None when no intersection manager answers (all-way stop);
+        ``request.intersection_id`` names the intersection to ask."""
+        request, (release, released_by), iid, light = self._talk_to_intersection(now, reserve)
         pose = self.localization.pose(now)
         speed_now = self.localization.speed
         perceived = self.perceived
         plan = self.planner.plan(now, pose, self.lanes, perceived.in_base_link(pose), self.client.permission(now),
                                  pose_stamp=self.localization.stamp, measured_speed=speed_now,
-                                 perception_stamp=perceived.stamp if perceived.stamp is not None else -math.inf)
+                                 perception_stamp=perceived.stamp if perceived.stamp is not None else -math.inf,
+                                 light=light)
         self.plan = plan
         safety_stop = self.client.safety_stop(now, plan, self.planner.params.ignore_traffic_rules)
         if plan.path is None:
@@ -197,4 +224,5 @@ class CarStep:
             desired = 0.0 if safety_stop else plan.desired_speed   # no PI windup while the mux holds the car
             out = self.controller.step(now, pose, plan.path, desired, speed_now)
             steer, speed = out.steering_angle, out.speed
-        return CarOutput(steer, speed, safety_stop, plan, plan.stop_reason or DRIVING, request, release)
+        return CarOutput(steer, speed, safety_stop, plan, plan.stop_reason or DRIVING, request, release, released_by,
+                         iid, light)

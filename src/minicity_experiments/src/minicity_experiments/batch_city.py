@@ -9,14 +9,17 @@ Composes the library objects the ROS nodes use, wired the way the nodes wire the
   calls) fed the session's mocap samples and stamped perception reports, never the ground truth;
   its intersection client's requests reach the reservation manager (``_reserve``, the service) and
   its releases ``_release`` (the topic); its safety stop goes to the car's mux in the same tick,
-* the intersection computer's step, :class:`intersection_manager.intersection_step.IntersectionStep`,
-  the one the nodes call: every visible noisy mocap pose with its stamp (as a PoseStamped's fields)
-  and the sim clock's now -> validation and windows -> one batched tick each time a new 2 Hz
-  sample exists -> warnings delivered to the clients (``nodes/failure_detector``'s
-  :class:`~intersection_manager.intersection_step.DetectorStep`) -> for each estimate the flag or
-  clear of the reservation manager (``nodes/reservation_manager``'s
-  :class:`~intersection_manager.intersection_step.ReservationStep`, which also serves the
-  requests and releases).
+* one intersection computer per intersection of the map, each the step the nodes of its
+  intersection.launch call, :class:`intersection_manager.intersection_step.IntersectionStep`:
+  every visible noisy mocap pose with its stamp (as a PoseStamped's fields) and the sim clock's now
+  -> validation (the cars within its watch radius) and windows -> one batched tick each time a new
+  2 Hz sample exists -> warnings delivered to the clients in its entrance zones, naming the
+  intersection (``nodes/failure_detector``'s :class:`~intersection_manager.intersection_step.DetectorStep`)
+  -> for each estimate the flag or clear of its controller (``nodes/reservation_manager``'s step,
+  chosen by the map's ``control``: :class:`~intersection_manager.intersection_step.ReservationStep`,
+  which also serves the requests and releases sent to that intersection, or the fixed-time light
+  :class:`~intersection_manager.intersection_step.SignalControllerStep`, whose lights reach every
+  client every 0.5 s as the node's latched ``signal_state`` does).
 
 The in-process hops have no latency (the ROS hops take a few ms; the mocap poses carry the sim
 node's stamps).
@@ -25,7 +28,8 @@ from the first flag (the node subscribes to its pose on the first flag and uses 
 
 ``warnings=False`` is the intersection without FailureNet: the detector still runs (its estimates
 are recorded) but no warning reaches a car and no flag reaches the reservation manager.
-``reservations=False``: no reservation manager (the planners' all-way stop applies).
+``reservations=False``: no reservation manager at intersections under reservation control (the
+planners' all-way stop applies there); signalized intersections keep their light.
 
 :func:`crossing_scenario` places two or more cars on perpendicular approaches so that they reach
 the box at about the same time (seeded jitter), the setting of ``minicity safety-eval``.
@@ -249,22 +253,26 @@ class BatchCityResult:
 
 
 class BatchCity:
-    """A headless SIL session of N cars at one intelligent intersection.
+    """A headless SIL session of N cars in a city of intelligent intersections (one computer each).
 
     Args:
         cars: [(name, mode_or_profile)], e.g. [("carA", "nominal"), ("carB", "speeding")].
         detector: a Detector (``predict_proba([B, L, 3])``), a shipped model name or a checkpoint
             path for :func:`intersection_manager.checkpoint.load_detector`, or None (no detector).
         seed: every random draw of the session (profiles, spawn jitter, noise) derives from it.
-        warnings: deliver warnings and unsafe flags (False: the detector only observes).
-        reservations: run the reservation manager (False: no manager, all-way stop).
+        warnings: deliver warnings and unsafe flags (False: the detectors only observe).
+        reservations: run the reservation managers of the intersections under reservation control
+            (False: no manager there, all-way stop); the lights of signalized ones always run.
         scenario: a callable ``(city_map, drivers, rng) -> (spawns, routes, info)`` such as
             :class:`CrossingScenario` (default), or an explicit list of (lane_id, s) spawns.
         routes: with explicit spawns, optional list of scripted routes (lane ids) per car.
         detector_params: OnlineDetectorParams, or a dict of overrides of failure_detector.yaml.
         reservation_params: ReservationParams, or a dict of overrides of reservation_manager.yaml.
         client_params: ClientParams (default: autonomy.yaml ``intersection:``).
-        near_box_margin_m: events / distances within this of the box count as at the intersection.
+        intersection_id: the intersection of the default scenario; :attr:`online`, :attr:`manager`
+            and :attr:`reservation_step` are its computer's (every intersection's are in
+            :attr:`intersections`, :attr:`controllers`).
+        near_box_margin_m: events / distances within this of a box count as at the intersection.
     """
 
     def __init__(self, cars, detector="lstm", seed: int = 0, *, warnings: bool = True,
@@ -273,10 +281,12 @@ class BatchCity:
                  world_dt_s: float = 0.01, control_period_s: float = 0.05, intersection_id: str = "I0",
                  near_box_margin_m: float = 0.5, lane_observation: bool = True):
         from minicity_experiments.lane_observation import LaneObservationModel, LaneObservationParams
-        from intersection_manager.intersection_step import (DetectorStep, IntersectionStep, ReservationStep,
+        from intersection_manager.intersection_step import (RESERVATION, RESERVATION_CONFIG, DetectorStep,
+                                                            IntersectionStep, ReservationNodeParams, controller_for,
                                                             load_detector_params, load_reservation_params)
+        from minicity_common.params import load_params_yaml
         from intersection_manager.online import OnlineDetectorParams
-        from intersection_manager.reservations import ReservationManager, ReservationParams
+        from intersection_manager.reservations import ReservationParams
         from failure_injection.modes import is_unsafe
         from minicity_experiments.driver import FleetDriver
         from minicity_common.map import CityMap, load_map
@@ -336,10 +346,9 @@ class BatchCity:
                 if route:
                     drv.planner.route = list(route)
 
-        # the intersection computer
+        # one intersection computer per intersection of the map (intersection.launch each)
         self.detector = None
-        self.online = None
-        detector_step = None
+        dparams = None
         if detector is not None:
             from intersection_manager.checkpoint import load_detector
 
@@ -349,30 +358,39 @@ class BatchCity:
                 overrides = dict(detector_params or {})
                 if isinstance(detector, (str, Path)):
                     overrides.setdefault("model", str(detector))
-                dparams = load_detector_params(**{"intersection_id": intersection_id, "map_name": self.map.name,
-                                                  **overrides})
+                dparams = load_detector_params(**{"map_name": self.map.name, **overrides})
             if isinstance(detector, (str, Path)):
                 detector = load_detector(str(detector), expected_L=dparams.L, expected_rate_hz=dparams.rate_hz)
             self.detector = detector
-            detector_step = DetectorStep.from_params(detector, dparams, self.names, self.map)
-            self.online = detector_step.online
-        self.manager = None
-        if self.reservations_enabled:
-            if isinstance(reservation_params, ReservationParams):
-                rparams = reservation_params
-            else:
-                rparams = load_reservation_params(**dict(reservation_params or {}))
-            rparams = replace(rparams, known_vehicles=sorted(set(rparams.known_vehicles) | set(self.names)))
-            self.manager = ReservationManager(self.map, intersection_id, rparams, known_vehicles=self.names)
-        self.reservation_step = ReservationStep(self.manager) if self.manager is not None else None
-        self.intersection = IntersectionStep(detector_step, self.reservation_step, flags_to_reservations=self.warnings_enabled)
+        if isinstance(reservation_params, ReservationParams):
+            rparams = reservation_params
+        else:
+            rparams = load_reservation_params(**dict(reservation_params or {}))
+        rparams = replace(rparams, known_vehicles=sorted(set(rparams.known_vehicles) | set(self.names)))
+        clearance = load_params_yaml(ReservationNodeParams, RESERVATION_CONFIG, "reservation config").clearance_speed_mps
+        self.intersections, self.controllers = {}, {}
+        for iid, it in self.map.intersections.items():
+            controller = None
+            if it.control != RESERVATION or self.reservations_enabled:
+                controller = controller_for(self.map, iid, rparams, clearance, known_vehicles=self.names)
+                self.controllers[iid] = controller
+            detector_step = (DetectorStep.from_params(detector, replace(dparams, intersection_id=iid), self.names,
+                                                      self.map) if detector is not None else None)
+            self.intersections[iid] = IntersectionStep(detector_step, controller,
+                                                       flags_to_reservations=self.warnings_enabled)
+        self.intersection = self.intersections[intersection_id]
+        self.online = self.intersection.detector.online if self.intersection.detector is not None else None
+        self.reservation_step = self.intersection.reservations if self.map.intersections[intersection_id].control \
+            == RESERVATION else None
+        self.manager = self.reservation_step.manager if self.reservation_step is not None else None
+        self._granted = {}          # (car index, reservation id) -> intersection that granted it
         self.clients = [d.car.client for d in self.fleet.drivers]     # each car step's intersection client
         self.control_period_s = float(control_period_s)
         self.world.add_driver(self.fleet, self.control_period_s)
 
         self._next_signal_t = 0.0
         self._signal_period = 0.5    # s, the reservation node's 2 Hz signal timer (ticks the manager)
-        self._approach_lanes = {a.lane_id for a in self.map.intersections[intersection_id].approaches}
+        self._approach_lanes = {a.lane_id for it in self.map.intersections.values() for a in it.approaches}
         # stop_line_margin is recorded this close to the stop line (m): the entrance zone and a bit
         self._margin_range_m = self.map.intersections[intersection_id].entrance_length + 1.0
         self.result = BatchCityResult(self.names, self.modes, self.unsafe, self.seed, self.warnings_enabled,
@@ -384,30 +402,37 @@ class BatchCity:
 
     # ---- the car side: what nodes/autonomy's service call and release topic reach ----------------
     def _reserve(self, i, t, request):
-        """A car's reservation request (the request_reservation service): (granted, id, valid_until) or
-        None when there is no reservation manager (the car then uses the all-way stop)."""
-        if self.reservation_step is None:
+        """A car's reservation request to the intersection it names (that intersection's
+        request_reservation service): (granted, id, valid_until) or None when that intersection has
+        no reservation manager (the car then uses the all-way stop)."""
+        step = self.controllers.get(request.intersection_id)
+        if step is None or step.control != "reservation":
             return None
-        d = self.reservation_step.request(self.names[i], request.entry_lane, request.turn, request.arrival_time,
-                                          request.speed, t)
+        d = step.request(self.names[i], request.entry_lane, request.turn, request.arrival_time, request.speed, t)
         r = d.reservation
-        self.result.requests.append({"t": round(t, 3), "vehicle": self.names[i], "lane": request.entry_lane,
-                                     "turn": request.turn, "arrival": round(request.arrival_time, 3),
-                                     "granted": bool(d.granted), "reason": d.reason, "id": r.id if r is not None else 0})
+        if r is not None:
+            self._granted[(i, r.id)] = request.intersection_id
+        self.result.requests.append({"t": round(t, 3), "vehicle": self.names[i], "intersection": request.intersection_id,
+                                     "lane": request.entry_lane, "turn": request.turn,
+                                     "arrival": round(request.arrival_time, 3), "granted": bool(d.granted),
+                                     "reason": d.reason, "id": r.id if r is not None else 0})
         return d.granted, r.id if r is not None else 0, r.valid_until if r is not None else 0.0
 
     def _release(self, i, t, reservation_id):
-        if self.reservation_step is not None:
-            freed = self.reservation_step.release(int(reservation_id))
-            self.result.releases.append({"t": round(t, 3), "vehicle": self.names[i], "id": int(reservation_id),
-                                         "freed": len(freed)})
+        """The car's release topic of the intersection that granted ``reservation_id``."""
+        iid = self._granted.pop((i, int(reservation_id)), None)
+        step = self.controllers.get(iid)
+        if step is not None:
+            freed = step.release(int(reservation_id))
+            self.result.releases.append({"t": round(t, 3), "vehicle": self.names[i], "intersection": iid,
+                                         "id": int(reservation_id), "freed": len(freed)})
 
     # ---- the intersection computer (nodes/failure_detector + nodes/reservation_manager) --------
-    def _record_tick(self, t, out):
-        """Log one intersection tick and deliver its warnings to the clients."""
+    def _record_tick(self, iid, t, out):
+        """Log one tick of intersection ``iid`` and deliver its warnings to the clients."""
         for e in out.estimates:
             flagged = e.vehicle_id in out.flagged
-            self.result.estimates.append({"t": round(t, 3), "vehicle": e.vehicle_id,
+            self.result.estimates.append({"t": round(t, 3), "intersection": iid, "vehicle": e.vehicle_id,
                                           "probability": round(e.probability, 5), "flagged": flagged})
             if flagged:
                 self.result.first_flag_t.setdefault(e.vehicle_id, round(t, 3))
@@ -415,24 +440,26 @@ class BatchCity:
             return
         for recipient, w in out.warnings.items():
             if recipient in self.names:
-                self.clients[self.names.index(recipient)].on_warning(t, w.active)
-            self.result.warnings.append({"t": round(t, 3), "recipient": recipient, "active": bool(w.active),
-                                         "flagged": list(w.flagged)})
+                self.clients[self.names.index(recipient)].on_warning(t, w.active, iid)
+            self.result.warnings.append({"t": round(t, 3), "intersection": iid, "recipient": recipient,
+                                         "active": bool(w.active), "flagged": list(w.flagged)})
         for r, because in out.revoked:
-            self.result.revoked.append({"t": round(t, 3), "vehicle": r.vehicle_id, "id": r.id, "because": because})
+            self.result.revoked.append({"t": round(t, 3), "intersection": iid, "vehicle": r.vehicle_id, "id": r.id,
+                                        "because": because})
 
     def _heartbeat(self, t):
-        """The reservation node's 2 Hz signal timer (ticks the manager) and both nodes' heartbeats,
-        heard by every client as the autonomy node hears /intersection/signal_state and
-        /intersection/detector_status."""
-        if self.reservation_step is not None:
-            self.reservation_step.tick(t)
-        ready = self.intersection.detector.status(t).ready if self.intersection.detector is not None else None
-        for client in self.clients:
-            if self.reservation_step is not None:
-                client.on_heartbeat(t, "reservations")
-            if ready is not None:
-                client.on_heartbeat(t, "detector", ready)
+        """Each controller node's 2 Hz signal timer (ticks the manager or computes the light) and both
+        nodes' heartbeats, heard by every client as the autonomy node hears each intersection's
+        /intersection/<id>/signal_state (with its lights) and /intersection/<id>/detector_status."""
+        for iid, step in self.intersections.items():
+            signal = step.reservations.tick(t) if step.reservations is not None else None
+            lights = step.reservations.lights(t) if signal is not None and signal.control == "signal" else {}
+            ready = step.detector.status(t).ready if step.detector is not None else None
+            for client in self.clients:
+                if signal is not None:
+                    client.on_signal(t, iid, signal.control, lights)
+                if ready is not None:
+                    client.on_heartbeat(t, "detector", ready, iid)
 
     # ---- stepping -----------------------------------------------------------------------------
     def _in_box(self, corners) -> np.ndarray:
@@ -488,12 +515,13 @@ class BatchCity:
         sample = self.mocap.poll(t, w.poses)
         if sample is not None:
             self.fleet.on_mocap(t, sample[1], sample[2])     # the cars' localization (the sim node's stamp)
-        if sample is not None and self.online is not None:
+        if sample is not None and self.detector is not None:
             stamp, visible, noisy = sample
             poses = [MocapPose.from_yaw(self.names[j], stamp, *noisy[j]) for j in np.flatnonzero(visible)]
-            out = self.intersection.step(t, poses)
-            if out is not None:
-                self._record_tick(t, out)
+            for iid, step in self.intersections.items():
+                out = step.step(t, poses)
+                if out is not None:
+                    self._record_tick(iid, t, out)
         if t + 1e-9 >= self._next_signal_t:
             self._heartbeat(t)
             self._next_signal_t += self._signal_period

@@ -51,10 +51,11 @@ def run(args) -> int:
         except (OSError, ValueError) as exc:
             raise SystemExit(f"minicity deploy-eval: cannot load model {spec!r}: {exc}")
     labels = list(detectors)
-    topics = {labels[0]: "/intersection/failure_estimates"}
+    city = load_map(args.map)
+    # the first model runs in the intersection computers; scored: the first intersection's estimates
+    topics = {labels[0]: f"/intersection/{next(iter(city.intersections))}/failure_estimates"}
     topics.update({lab: f"/intersection/{lab}/failure_estimates" for lab in labels[1:]})
     out = Path(args.out or tempfile.mkdtemp(prefix="minicity-deploy-"))
-    city = load_map(args.map)
     sessions = []
     for k, mode in enumerate(modes):
         print(f"[deploy-eval] session {k + 1}/{len(modes)}: car1 nominal, car2 {mode}, "

@@ -79,8 +79,9 @@ def run(args) -> int:
     result.update(bag=recorded_path(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
     if args.intersection:
         from minicity_learning.bagio import read_messages
-        releases = list(read_messages(bags[0], "/intersection/release")) if "/intersection/release" in \
-            read_bag_topics(bags[0]) else []
+        recorded = read_bag_topics(bags[0])
+        releases = [m for iid in load_map(args.map).intersections if f"/intersection/{iid}/release" in recorded
+                    for m in read_messages(bags[0], f"/intersection/{iid}/release")]
         result["reservations_released"] = len(releases)
     for name, m in result["cars"].items():
         print(f"{name} ({dict(cars)[name]}): {m['passages']} passages {dict(Counter(m['turns']))}, "
