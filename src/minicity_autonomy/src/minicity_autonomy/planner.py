@@ -2,7 +2,8 @@
 
 * **Route** - a list of lane ids through the map's successor graph, extended as the car drives:
   ``scripted`` cycles ``route_turns`` (left, straight, right) at each intersection, ``random``
-  picks successors with the seeded rng.
+  picks successors with the seeded rng, ``mission`` follows the shortest routes to a seeded
+  mission's destinations (:mod:`minicity_autonomy.missions`).
 * **Path** - the HD-map centreline of the route ahead, laterally corrected by the lane centre the
   detector sees (mid-line of the left/right lines, or one line +- half a lane width). Inside the
   intersection box there are no lines, so the map alone is used there. Localization is the
@@ -11,7 +12,11 @@
   turns (v = sqrt(a_lat / curvature)), stopping at the stop line unless the intersection admits the
   car (without an intersection manager: all-way stop - one car in the box at a time, first to stop
   goes first, ties to the car on the right, all judged from the car's own sensors: see
-  :meth:`Planner._all_way_stop`), and keeping distance to a perceived car ahead. ``ignore_traffic_rules`` and ``collision_avoidance`` are switched by failure injection.
+  :meth:`Planner._all_way_stop`); at a signalized intersection obeying its light
+  (:meth:`Planner._signal_hold`); never entering a box without room beyond it
+  (:meth:`Planner._exit_blocked`); yielding at a roundabout entry by gap acceptance
+  (:meth:`Planner._roundabout_hold`); and keeping distance to a perceived car ahead.
+  ``ignore_traffic_rules`` and ``collision_avoidance`` are switched by failure injection.
 
 Perceived cars are relative positions ``(x, y[, yaw])`` in base_link, as the car's own sensors
 would report them; the planner never looks at other cars' global state.
@@ -888,13 +893,13 @@ class Planner:
             return ""
         if self.map.intersections[iid].control == "signal":
             hold = self._signal_hold(state, light, to_stop_point, v_now)
-            if not hold and self._exit_blocked(approach_lane, pose, cars_bl):
+            if not hold and self._exit_blocked(approach_lane, to_stop_point, pose, cars_bl):
                 hold = EXIT_BLOCKED
             if not hold:
                 state["committed"] = to_stop_point <= p.stop_tolerance or state["yellow"] == "go"
             return hold
         if permission is True:
-            if self._exit_blocked(approach_lane, pose, cars_bl):
+            if self._exit_blocked(approach_lane, to_stop_point, pose, cars_bl):
                 return EXIT_BLOCKED
             state["committed"] = to_stop_point <= p.stop_tolerance
             return ""
@@ -913,7 +918,7 @@ class Planner:
         blocked = self._all_way_stop(t, iid, approach_lane, pose, cars_bl)
         if blocked:
             return blocked
-        if self._exit_blocked(approach_lane, pose, cars_bl):
+        if self._exit_blocked(approach_lane, to_stop_point, pose, cars_bl):
             return EXIT_BLOCKED
         state["committed"] = True
         return ""
@@ -964,16 +969,17 @@ class Planner:
         return len(pts) > 0 and float(np.min(np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1]))) \
             <= p.standing_speed * p.standing_time
 
-    def _exit_blocked(self, approach_lane: str, pose, cars_bl) -> bool:
+    def _exit_blocked(self, approach_lane: str, to_stop_point: float, pose, cars_bl) -> bool:
         """No room for the car on the lane beyond the box (no spill-back into the box).
 
         From the car's own perception: the perceived cars on the route's exit lane and on the turn
         lanes into it (heading along them). For each of them standing still (:meth:`_standing`)
         the cars behind it and this car need ``car_length + min_gap`` each; if this car's rear
         would then still be in the box, the exit is blocked. Moving cars are expected to drive
-        on; a standing queue beyond the sensor range is not seen."""
+        on; a standing queue beyond the sensor range is not seen. Judged only within
+        ``sensor_range`` of the stop point (farther away the exit is out of sight)."""
         p = self.params
-        if approach_lane not in self.route or len(cars_bl) == 0:
+        if to_stop_point > p.sensor_range or approach_lane not in self.route or len(cars_bl) == 0:
             return False
         k = self.route.index(approach_lane)
         if k + 2 >= len(self.route):
