@@ -133,3 +133,82 @@ def test_a_warning_does_not_lapse_before_a_dying_detector_is_declared_lost():
     for t in (10.0, 10.5, 11.0, 11.5, 12.0):
         d.on_heartbeat(t, "detector")
     assert not d.safety_stop(12.1, plan(0.8))
+
+
+# ---- one computer per intersection (issue 15) ------------------------------------------------
+def _light(colour, ttc, stamp):
+    from minicity_common.traffic_light import ApproachLight
+    return ApproachLight(colour, ttc, stamp)
+
+
+def test_requests_and_releases_go_to_the_intersection_the_route_approaches():
+    c = IntersectionClient(ClientParams(request_distance=1.5, retry_period=0.5))
+    c.on_signal(1.0, "I1", "signal", {"a1": _light("red", 5.0, 1.0)})
+    c.on_signal(1.0, "I2", "reservation", {})
+    assert c.step(1.0, plan(1.0, lane="a1"), 0.3, "I1", "a1") is None      # under a light: nothing to ask
+    assert c.permission(1.0) is None                                      # the light decides
+    req = c.step(1.0, plan(1.0, lane="before_a2"), 0.3, "I2", "a2")
+    assert req.intersection_id == "I2" and req.entry_lane == "a2"        # the approach lane, not the lane before
+    c.on_reply(req, True, 7, valid_until=20.0)
+    assert c.permission(1.0) is True and c.grant_intersection == "I2"
+    c.step(2.0, plan(0.0, inside="I2"), 0.3, "I2")
+    c.step(4.0, plan(30.0, inside=None), 0.3, "I1", "a1")                 # out of I2's box, on to I1
+    assert (c.to_release, c.to_release_intersection) == (7, "I2") and c.grant is None
+    # a grant of an intersection the route no longer approaches is released before entering
+    d = IntersectionClient()
+    req = d.step(0.0, plan(1.0), 0.3, "I2", "a2")
+    d.on_reply(req, True, 3, valid_until=20.0)
+    d.step(0.5, plan(1.0), 0.3, "I1", "a1")
+    assert (d.to_release, d.to_release_intersection) == (3, "I2") and d.permission(0.5) is None
+
+
+def test_heartbeats_are_tracked_per_intersection():
+    c = IntersectionClient(ClientParams(heartbeat_timeout=1.5, manager_gone_s=30.0))
+    for t in (1.0, 2.0, 3.0):
+        c.on_signal(t, "I1", "reservation", {})
+        c.on_heartbeat(t, "detector", True, "I1")
+    for t in (1.0, 2.0, 3.0, 4.0, 5.0):                  # I2 keeps beating, I1 dies at 3.0 s
+        c.on_signal(t, "I2", "reservation", {})
+        c.on_heartbeat(t, "detector", True, "I2")
+    c.step(5.0, plan(3.0), 0.3, "I2", "a2")
+    assert c.intersection_state(5.0) == "ok" and c.intersection_state(5.0, "I1") == "lost"
+    assert c.step(5.0, plan(1.0), 0.3, "I2", "a2") is not None           # I2 is asked
+    assert c.step(5.0, plan(1.0), 0.3, "I1", "a1") is None and c.permission(5.0) is False   # I1 holds
+    assert any(line.startswith("I1: no heartbeat") for line in c.take_log())
+    c.on_warning(5.0, True, "I2")
+    assert c.safety_stop(5.5, plan(1.0))
+    # a warning is its intersection's: kept when that one is lost while another beats on
+    e = IntersectionClient(ClientParams(warning_timeout=1.5, heartbeat_timeout=1.5))
+    e.on_signal(10.0, "I1", "signal", {})
+    e.on_heartbeat(10.0, "detector", True, "I1")
+    e.on_warning(10.0, True, "I1")
+    e.on_signal(10.0, "I2", "signal", {})
+    assert e.safety_stop(11.0, plan(0.8))
+    for t in (11.0, 12.0, 13.0):                          # I1's computer dies, I2 beats on
+        e.on_signal(t, "I2", "signal", {})
+    e.step(13.0, plan(0.8), 0.3, "I2", "a2")
+    assert e.safety_stop(13.0, plan(0.8))                 # warned by I1 before its loss: stays stopped
+
+
+def test_only_a_fresh_light_reaches_the_planner():
+    p = ClientParams(heartbeat_timeout=1.5)
+    c = IntersectionClient(p)
+    assert c.light(1.0, "a1", "I1") is None                              # never heard
+    c.on_signal(1.0, "I1", "signal", {"a1": _light("green", 4.0, 1.0), "b1": _light("red", 4.0, 1.0)})
+    c.on_heartbeat(1.0, "detector", True, "I1")
+    c.step(1.0, plan(2.0), 0.3, "I1", "a1")
+    light = c.light(1.2, "a1")
+    assert light.colour == "green" and light.time_to_change_at(1.2) == pytest.approx(3.8)
+    assert c.light(1.2, "b1").colour == "red" and c.light(1.2, "zz") is None
+    assert c.light(2.6, "a1") is None                                     # 1.6 s without signal_state: dead
+    c.on_heartbeat(2.6, "detector", True, "I1")
+    c.on_signal(2.6, "I1", "signal", {"a1": _light("green", 4.0, 0.5)})   # received now, stamped 2.1 s ago
+    assert c.light(2.6, "a1") is None
+    c.on_signal(3.0, "I1", "signal", {"a1": _light("yellow", 2.0, 3.0)})
+    assert c.light(3.0, "a1").colour == "yellow"
+    assert c.light(4.8, "a1") is None and c.intersection_state(4.8) == "lost"   # detector silent too
+    c.on_signal(5.0, "I1", "reservation", {})
+    c.on_heartbeat(5.0, "detector", True, "I1")
+    assert c.light(5.0, "a1") is None                                     # reservations: no light
+    with pytest.raises(ValueError, match="control"):
+        c.on_signal(6.0, "I1", "roundabout", {})
