@@ -7,6 +7,16 @@ from minicity_experiments.ros_session import ROOT, RosSession
 SHARED = ROOT.parent / "shared"
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """With pytest-xdist's ``--dist loadgroup`` (``make test``) each module runs on one worker, so its
+    module-scoped fixtures (a recorded session, a launched intersection computer) start once; a
+    module marked ``xdist_group(...)`` joins that group instead (the live SIL sessions)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture(scope="session")
 def ros():
     """A private ROS master on a free port (ROS_HOME and logs in a temp dir), torn down by PID."""

@@ -23,7 +23,7 @@ from minicity_experiments.ros_session import run_sil_session
 from minicity_common.map import load_map
 from minicity_sim.trajectory_metrics import lateral_offsets
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.xdist_group("live_sil")]
 
 RUN_S, SEED = 60.0, 1
 POSE_TOPIC = "/vrpn_client_node/car1/pose"

@@ -18,13 +18,14 @@ from intersection_manager.windows import resample, sliding_windows, window_end_i
 from minicity_msgs.msg import FailureEstimate
 from minicity_experiments.ros_session import TopicProbe, run_sil_session
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.xdist_group("live_sil")]
 
 CARS = [("car1", "nominal"), ("car2", "speeding")]
 MODEL, L, RATE_HZ, MAX_GAP_S = "lstm", 20, 2.0, 0.5     # the failure_detector defaults (failure_detector.yaml)
 SESSION_S = 40.0          # sim seconds recorded
 PROB_TOL = 1e-4           # FailureEstimate.probability is float32 (~6e-8 at 0.5); batching is not bit-exact
 MIN_COVERAGE = 0.9        # share of offline windows the replay must reproduce
+PLAY_RATE = 2             # rosbag play -r: the detector runs on the replayed /clock, so the rate is free
 
 
 def grid_index(t: float) -> int:
@@ -72,10 +73,10 @@ def test_rosbag_play_matches_offline_evaluation(recorded_session, ros, rospy_nod
     ros_procs.rosrun("intersection_manager", "failure_detector", "__name:=replay_detector", f"_model:={MODEL}",
                      "_vehicles:=[car1,car2]", "_send_warnings:=false", f"_estimates_topic:={topic}")
     ros.wait_for_topic(topic, timeout=60)
-    # the bag also holds the live session's /intersection/failure_estimates: only the mocap is replayed
+    # the bag also holds the live session's /intersection/I0/failure_estimates: only the mocap is replayed
     mocap = [f"/vrpn_client_node/{car}/pose" for car, _ in CARS]
     t0 = time.monotonic()
-    play = ros.run(["rosbag", "play", "--clock", "-q", "-r", "1", "--wait-for-subscribers", str(bag),
+    play = ros.run(["rosbag", "play", "--clock", "-q", "-r", str(PLAY_RATE), "--wait-for-subscribers", str(bag),
                     "--topics", *mocap], timeout=60 + SESSION_S)
     assert play.returncode == 0, play.stdout + play.stderr
     replay_wall_s = time.monotonic() - t0
@@ -106,8 +107,8 @@ def test_rosbag_play_matches_offline_evaluation(recorded_session, ros, rospy_nod
 
     # the live session's own estimates (recorded in the same bag) agree with the offline ones as well
     live = [(m.vehicle_id, m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.probability)
-            for _, m in read_messages(bag, "/intersection/failure_estimates")]
-    assert live, "the recorded session has no /intersection/failure_estimates"
+            for _, m in read_messages(bag, "/intersection/I0/failure_estimates")]
+    assert live, "the recorded session has no /intersection/I0/failure_estimates"
     live_errors = [abs(p - offline[(v, grid_index(t))]) for v, t, p in live if (v, grid_index(t)) in offline]
     assert len(live_errors) >= 0.9 * len(live) and max(live_errors) < PROB_TOL, \
         f"live estimates: {len(live_errors)} of {len(live)} matched, max error {max(live_errors, default=math.nan)}"
