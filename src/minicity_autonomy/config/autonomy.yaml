@@ -14,7 +14,5 @@ intersection:              # the car's side of the intelligent intersection (min
   retry_period: 0.5        # s between requests while rejected (default 0.5)
   warning_timeout: 1.5     # s, an intersection warning not refreshed for this long counts as cleared (default 1.5)
   min_request_speed: 0.1   # m/s, arrival-time estimates of a request use at least this speed (default 0.1)
-  heartbeat_timeout: 1.5   # s, a heard intersection heartbeat silent this long = intersection lost: hold at the stop line (default 1.5)
-  manager_gone_s: 30.0     # s, lost this long = gone for good: the all-way-stop rule applies (default 30)
-  heartbeat_timeout: 1.5   # s, a heard /intersection/signal_state or detector_status silent this long = intersection lost: hold at the stop line (default 1.5)
+  heartbeat_timeout: 1.5   # s, a heard /intersection/<id>/signal_state or detector_status of the intersection the route approaches silent this long = intersection lost: hold at the stop line; also the age beyond which its light is dead (default 1.5)
   manager_gone_s: 30.0     # s, lost this long = gone for good: the all-way-stop rule applies (default 30)
