@@ -44,13 +44,15 @@ def fixed_time_lights(city_map):
 class CityDrive:
     """Cars given as dicts: ``lane``, ``s`` (start station), optional ``params`` (planner overrides),
     ``route`` (lane ids), ``mission`` (a Mission), ``hold`` (True: the car stays where it is,
-    commanded zero, until :meth:`release`)."""
+    commanded zero, until :meth:`release`), ``permission`` (the intersection permission it is
+    given at reservation intersections: True, False or None = no manager, all-way stop)."""
 
     def __init__(self, city_map, cars, light=None, seed: int = 0):
         self.map = city_map
         self.world = World(city_map, len(cars), rng=np.random.default_rng(seed), spawn=False)
         base = load_planner_params()
         self.planners, self.controllers, self.held = [], [], []
+        self.permissions = [car.get("permission") for car in cars]
         for i, car in enumerate(cars):
             params = replace(base, **car.get("params", {}))
             rng = np.random.default_rng([seed, i])
@@ -90,7 +92,8 @@ class CityDrive:
             pose = tuple(float(v) for v in state[i, :3])
             ahead = self.signal_ahead(i) if planner.route else None
             light = self.light(t, ahead[0], ahead[1].arm) if ahead is not None else None
-            plan = planner.plan(t, pose, None, seen[i], None, measured_speed=float(state[i, 3]), light=light)
+            plan = planner.plan(t, pose, None, seen[i], self.permissions[i], measured_speed=float(state[i, 3]),
+                                light=light)
             if self.held[i] or plan.path is None:
                 self.controllers[i].speed_command(t, 0.0, float(state[i, 3]))
             else:

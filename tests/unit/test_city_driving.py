@@ -175,6 +175,21 @@ def test_no_entry_into_the_box_without_room_on_the_exit_lane(city):
     assert drive.before_line(ap, drive.front(1)) < -2.0 and drive.collisions == []
 
 
+@pytest.mark.parametrize("permission", [None, True], ids=["all_way_stop", "reservation_granted"])
+def test_figure_eight_box_is_not_entered_without_room_beyond_it(permission):
+    eight = load_map("minicity")
+    ap = eight.intersections["I0"].approach("south_to_west")
+    route = ["south_to_west", "I0.west.straight", "east_to_north"]
+    drive = CityDrive(eight, [{"lane": "east_to_north", "s": 0.35, "route": ["east_to_north"], "hold": True},
+                              {"lane": "south_to_west", "s": 8.0, "route": route, "permission": permission}])
+    drive.run(30.0)
+    assert line_distances(drive, ap, 1).min() >= 0.0 and drive.speeds[-1][1] < 0.01
+    assert drive.plans[-1][1].stop_reason == pl.EXIT_BLOCKED
+    drive.release(0)
+    drive.run(25.0)
+    assert drive.before_line(ap, drive.front(1)) < -2.0 and drive.collisions == []
+
+
 def test_a_platoon_crosses_on_green_without_stopping(city):
     ap = approach(city)
     cars = [{"lane": EAST_APPROACH, "s": s, "route": STRAIGHT, "speed": 0.3} for s in (3.0, 1.85)]
@@ -242,6 +257,7 @@ def test_cars_at_every_entry_never_deadlock(city):
     assert drive.collisions == []
     done = [p.route[0] == car["route"][-1] for p, car in zip(drive.planners[:4], cars)]
     assert all(done), [p.route[0] for p in drive.planners]
+    assert any(plans[i].stop_reason == pl.ROUNDABOUT_YIELD for plans in drive.plans for i in range(4))
     assert [e for e in drive.world.events if e.kind == "road_departure"] == []
 
 
