@@ -99,6 +99,18 @@ def test_dead_light_holds_at_the_line(city):
     assert drive.plans[-1][0].stop_reason == pl.NO_LIGHT
 
 
+@pytest.mark.parametrize("permission", [True, False])
+def test_signalized_box_run_by_reservations_obeys_the_permission(city, permission):
+    ap = approach(city)
+    drive = CityDrive(city, [{"lane": EAST_APPROACH, "s": 3.0, "route": STRAIGHT, "permission": permission}],
+                      light=lambda t, iid, arm: None)
+    drive.run(25.0)
+    crossed = line_distances(drive, ap).min() < -1.0
+    assert crossed == permission
+    if not permission:
+        assert drive.plans[-1][0].stop_reason == pl.WAITING_PERMISSION
+
+
 def test_light_dying_while_the_car_is_in_the_box_does_not_stop_it(city):
     ap = approach(city)
     state = {}

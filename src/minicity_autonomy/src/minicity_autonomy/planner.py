@@ -876,8 +876,10 @@ class Planner:
                         v_now: float = 0.0) -> str:
         """Why the car must (still) stop at the upcoming stop line, or '' if it may go.
 
-        Signalized intersections (``control: signal``) obey ``light``; the others the
-        intersection permission or, without one, the all-way stop. Whatever admits the car, it
+        Signalized intersections (``control: signal``) obey ``light`` (no light and no
+        permission: hold); the others, and a signalized one whose intersection computer runs
+        reservations (a permission, no light), the intersection permission or, without one, the
+        all-way stop. Whatever admits the car, it
         does not enter the box while its exit lane has no room for it (:meth:`_exit_blocked`)."""
         p = self.params
         iid = self._approach_of_lane[approach_lane][0] if approach_lane in self._approach_of_lane else None
@@ -891,7 +893,7 @@ class Planner:
         state = self._approach
         if self._committed(state, to_stop_point):
             return ""
-        if self.map.intersections[iid].control == "signal":
+        if self.map.intersections[iid].control == "signal" and (light is not None or permission is None):
             hold = self._signal_hold(state, light, to_stop_point, v_now)
             if not hold and self._exit_blocked(approach_lane, to_stop_point, pose, cars_bl):
                 hold = EXIT_BLOCKED
