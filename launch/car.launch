@@ -16,6 +16,7 @@
   <arg name="joystick" default="false" doc="start joy_teleop (a person drives through the mux's teleop input)"/>
   <arg name="joy_device" default="" doc="joystick for joy_reader: a path (/dev/input/js0, /dev/input/by-id/...-joystick or ...-event-joystick) or its name (e.g. 'Logitech Gamepad F710'); empty: use an external joy node"/>
   <arg name="mocap_topic" default="/vrpn_client_node/$(arg car)/pose"/>
+  <arg name="sim_camera_intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="sim:=true: calibration of the SIL camera (sil.launch arg intrinsics)"/>
   <arg name="hw_camera_topic" default="camera/image_raw" doc="real camera driver topic (sim:=false)"/>
   <arg name="hw_motor_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0" doc="real motor driver input (sim:=false)"/>
   <arg name="camera_device" default="/dev/camera" doc="sim:=false: camera (udev name, index, GStreamer pipeline or video file)"/>
@@ -36,6 +37,7 @@
     <node pkg="minicity_autonomy" type="lane_detector" name="lane_detector" output="screen" respawn="true" respawn_delay="1">
       <rosparam command="load" file="$(find minicity_autonomy)/config/lane_detector.yaml"/>
       <remap unless="$(arg sim)" from="camera/image_raw" to="$(arg hw_camera_topic)"/>
+      <param if="$(arg sim)" name="camera_intrinsics" value="$(arg sim_camera_intrinsics)"/>
       <param unless="$(arg sim)" name="camera_intrinsics" value="$(find minicity_hardware)/config/cars/$(arg car)/camera_intrinsics.yaml"/>
       <param unless="$(arg sim)" name="camera_extrinsics" value="$(find minicity_hardware)/config/cars/$(arg car)/camera_mount.yaml"/>
     </node>

@@ -1,51 +1,47 @@
 <?xml version="1.0"?>
-<!-- The whole MiniCity in SIL on one machine: simulator, up to three cars and the intersection
-     computer. A car's argument is its failure mode, or "none" to leave it out; the cars present
-     must be car1..carN in order (the simulator spawns N cars). -->
+<!-- The whole MiniCity in SIL on one machine: simulator and cameras (sil.launch), N cars car1..carN
+     (sil_cars.launch: one car.launch each) and one intersection computer per intersection of the
+     map (sil_intersections.launch: one intersection.launch each, ids read from the map file). -->
 <launch>
-  <arg name="car1" default="nominal"/>
-  <arg name="car2" default="nominal"/>
-  <arg name="car3" default="none"/>
+  <arg name="cars" default="2" doc="number of cars, named car1..carN"/>
+  <arg name="modes" default="" doc="comma list of N failure modes, car1 first (nominal, periodic, lane_shift, speeding, manual); empty: all nominal"/>
   <arg name="model" default="gru"/>
   <arg name="checkpoint" default=""/>
   <arg name="threshold" default="0.5"/>
-  <arg name="map" default="minicity"/>
+  <arg name="map" default="minicity" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
   <arg name="use_sim_time" default="false"/>
   <arg name="real_time_factor" default="1.0"/>
   <arg name="seed" default="0"/>
   <arg name="camera" default="true"/>
+  <arg name="camera_rate" default="15" doc="Hz per car"/>
+  <arg name="camera_intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="calibration of the SIL cameras, rendered and detected at its size"/>
   <arg name="record" default="false" doc="also record the session with record.launch"/>
   <arg name="prefix" default="$(env HOME)/minicity_bags/sil"/>
-  <arg name="n" value="$(eval 1 + (car2 != 'none') + (car3 != 'none'))"/>
-  <arg name="vehicles" value="$(eval '[' + ','.join(c for c, m in (('car1', car1), ('car2', car2), ('car3', car3)) if m != 'none') + ']')"/>
+  <arg name="vehicles" value="$(eval '[' + ','.join('car%d' % (k + 1) for k in range(int(cars))) + ']')"/>
+  <!-- the map's intersection ids, read with the yaml module (roslaunch's $(eval) has no import
+       statement, hence exec); a name resolves as minicity_common.map.load_map resolves it -->
+  <arg name="map_file" value="$(eval map if map.endswith(('.yaml', '.yml')) or '/' in map else find('minicity_common') + '/config/maps/' + map + '.yaml')"/>
+  <arg name="intersections" value="$(eval (lambda g, path: exec('import yaml', g) or ','.join(str(i['id']) for i in g['yaml'].safe_load(open(path)).get('intersections') or []))(dict(), map_file))"/>
 
   <include file="$(dirname)/sil.launch">
-    <arg name="cars" value="$(arg n)"/>
+    <arg name="cars" value="$(arg cars)"/>
     <arg name="map" value="$(arg map)"/>
     <arg name="use_sim_time" value="$(arg use_sim_time)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="camera" value="$(arg camera)"/>
+    <arg name="camera_rate" value="$(arg camera_rate)"/>
+    <arg name="intrinsics" value="$(arg camera_intrinsics)"/>
   </include>
-  <include file="$(dirname)/car.launch">
-    <arg name="car" value="car1"/>
-    <arg name="failure" value="$(arg car1)"/>
-    <arg name="seed" value="$(eval seed * 100)"/>
+  <include file="$(dirname)/sil_cars.launch">
+    <arg name="cars" value="$(arg cars)"/>
+    <arg name="modes" value="$(arg modes)"/>
+    <arg name="seed" value="$(arg seed)"/>
     <arg name="map" value="$(arg map)"/>
+    <arg name="camera_intrinsics" value="$(arg camera_intrinsics)"/>
   </include>
-  <include if="$(eval car2 != 'none')" file="$(dirname)/car.launch">
-    <arg name="car" value="car2"/>
-    <arg name="failure" value="$(arg car2)"/>
-    <arg name="seed" value="$(eval seed * 100 + 1)"/>
-    <arg name="map" value="$(arg map)"/>
-  </include>
-  <include if="$(eval car3 != 'none')" file="$(dirname)/car.launch">
-    <arg name="car" value="car3"/>
-    <arg name="failure" value="$(arg car3)"/>
-    <arg name="seed" value="$(eval seed * 100 + 2)"/>
-    <arg name="map" value="$(arg map)"/>
-  </include>
-  <include file="$(dirname)/intersection.launch">
+  <include if="$(eval intersections != '')" file="$(dirname)/sil_intersections.launch">
+    <arg name="ids" value="$(arg intersections)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="checkpoint" value="$(arg checkpoint)"/>
     <arg name="threshold" value="$(arg threshold)"/>

@@ -11,7 +11,7 @@
   <arg name="camera" default="true" doc="render the forward cameras"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
   <arg name="mocap_rate" default="100" doc="Hz per car"/>
-  <arg name="intrinsics" default="$(find minicity_common)/config/camera/front_camera.yaml"/>
+  <arg name="intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="the SIL camera: front_camera.yaml binned to the lane detector's 320 px (car.launch sim:=true gives the detector the same file)"/>
   <arg name="extrinsics" default="$(find minicity_common)/config/camera/front_camera_mount.yaml"/>
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>

@@ -1,10 +1,14 @@
 """sil.launch with two cars: measured mocap and camera rates, and a commanded car moving as the
-bicycle model says it should."""
+bicycle model says it should; minicity_sil.launch's N cars, their modes and one intersection
+computer per intersection of the map."""
 import math
+import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import Image
 
@@ -36,7 +40,7 @@ def test_rates_are_as_configured(sil, rospy_node):
     assert all(90 <= r <= 102 for r in rates[:2]), rates
     assert all(13.5 <= r <= 15.5 for r in rates[2:]), rates
     img = images[0].msgs[-1]
-    assert (img.width, img.height, img.encoding) == (640, 480, "bgr8")
+    assert (img.width, img.height, img.encoding) == (320, 240, "bgr8")     # the detector's resolution
     assert mocap[0].msgs[-1].header.frame_id == "world"
 
 
@@ -76,6 +80,64 @@ def test_road_departure_is_reported_and_rostopic_echo_shows_it(sil, rospy_node):
         echo.wait(5)
     finally:
         pub.unregister()
-    from pathlib import Path
     text = Path(echo.log_path).read_text()
     assert 'kind: "road_departure"' in text and 'vehicle_a: "car2"' in text
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _sil_params(*args):
+    out = subprocess.run(["roslaunch", "--dump-params", str(ROOT / "launch" / "minicity_sil.launch"), *args],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return yaml.safe_load(out.stdout)
+
+
+@pytest.mark.parametrize("map_name, intersections", [("minicity", ["I0"]), ("city", ["I1", "I2", "I3"])])
+def test_minicity_sil_starts_n_cars_with_their_modes_and_a_computer_per_intersection(map_name, intersections):
+    params = _sil_params(f"map:={map_name}", "cars:=4", "modes:=nominal,speeding,lane_shift,nominal")
+    assert params["/minicity_sim/cars"] == 4 and params["/camera_sim/cars"] == 4
+    assert [params[f"/car{k}/failure_manager/mode"] for k in (1, 2, 3, 4)] == ["nominal", "speeding", "lane_shift", "nominal"]
+    assert sorted({params[f"/car{k}/autonomy/seed"] for k in (1, 2, 3, 4)}) == [0, 1, 2, 3]
+    assert "/car5/autonomy/seed" not in params
+    computers = sorted({key.split("/")[2] for key in params if key.startswith("/intersection/")})
+    assert computers == intersections
+    for i in intersections:
+        assert params[f"/intersection/{i}/failure_detector/intersection_id"] == i
+        assert params[f"/intersection/{i}/reservation_manager/known_vehicles"] == ["car1", "car2", "car3", "car4"]
+        assert params[f"/intersection/{i}/failure_detector/map_name"] == map_name
+    # the SIL cameras and the lane detectors share one calibration
+    assert {params["/camera_sim/intrinsics"]} == {params[f"/car{k}/lane_detector/camera_intrinsics"] for k in (1, 2, 3, 4)}
+
+
+def test_minicity_sil_defaults_to_two_nominal_cars_and_refuses_a_short_mode_list():
+    params = _sil_params()
+    assert [params[f"/car{k}/failure_manager/mode"] for k in (1, 2)] == ["nominal", "nominal"]
+    assert "/car3/autonomy/seed" not in params
+    out = subprocess.run(["roslaunch", "--nodes", str(ROOT / "launch" / "minicity_sil.launch"), "cars:=3",
+                          "modes:=nominal,speeding"], capture_output=True, text=True)
+    assert out.returncode != 0 and "modes_must_list_one_failure_mode_per_car" in out.stderr + out.stdout
+
+
+def test_minicity_sil_runs_every_intersection_computer_of_the_city():
+    """map:=city, 3 cars, on a master of its own: every node registers, each computer publishes its
+    signal state."""
+    import rosgraph
+    from minicity_experiments.ros_session import RosSession
+    session = RosSession()
+    try:
+        session.launch("launch/minicity_sil.launch", map="city", cars=3, camera="false")
+        master = rosgraph.Master("/pytest", master_uri=session.uri)
+        wanted = {f"/intersection/{i}/{n}" for i in ("I1", "I2", "I3") for n in ("failure_detector", "reservation_manager")}
+        wanted |= {f"/car{k}/autonomy" for k in (1, 2, 3)} | {"/minicity_sim"}
+        nodes, deadline = set(), time.time() + 90
+        while time.time() < deadline and not wanted <= nodes:
+            session.check_alive()
+            time.sleep(1.0)
+            nodes = {node for group in master.getSystemState() for _, members in group for node in members}
+        assert wanted <= nodes, sorted(wanted - nodes)
+        for i in ("I1", "I2", "I3"):
+            session.wait_for_topic(f"/intersection/{i}/signal_state", timeout=30)
+    finally:
+        session.close()

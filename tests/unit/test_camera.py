@@ -126,3 +126,44 @@ def test_renderer_on_the_real_map():
     yellowish = (ground[:, :, 2] > 180) & (ground[:, :, 0] < 100)
     whitish = ground.min(axis=2) > 180
     assert yellowish.sum() > 500 and whitish.sum() > 500
+
+
+SIL_INTRINSICS = Path(__file__).resolve().parents[2] / "src" / "minicity_sim" / "config" / "camera" / "front_camera_320x240.yaml"
+
+
+def test_sil_calibration_is_the_default_camera_binned_2x2():
+    full, half = (yaml.safe_load(p.read_text()) for p in (Path(DEFAULT_INTRINSICS), SIL_INTRINSICS))
+    assert (half["image_width"], half["image_height"]) == (full["image_width"] // 2, full["image_height"] // 2)
+    for key in ("camera_matrix", "projection_matrix"):
+        scale = np.ones(len(full[key]["data"]))
+        scale[-1 if key == "camera_matrix" else -2] = 2.0     # K[2,2] / P[2,2] stay 1
+        np.testing.assert_allclose(np.asarray(half[key]["data"]) * 2 / scale, full[key]["data"], err_msg=key)
+    assert half["distortion_coefficients"] == full["distortion_coefficients"]
+
+
+def test_sil_render_is_the_full_resolution_render_downscaled():
+    """What the lane detector works on (it downscales to 320 px) is the same from the 320x240 SIL
+    camera as from a 640x480 one: the same rays, within rounding; variation scaled to match."""
+    import cv2
+    from minicity_common.map import load_map
+    city = load_map()
+    full = CameraRenderer(CameraModel.default(), city.markings)
+    half_cam = CameraModel.from_yaml(SIL_INTRINSICS, DEFAULT_EXTRINSICS)
+    half = CameraRenderer(half_cam, city.markings)
+    assert half.render(0, 0, 0).shape == (240, 320, 3)
+    for lane_id in city.road_lane_ids()[:4]:
+        x, y, yaw = city.pose_at(lane_id, 0.8)[:3]
+        a = cv2.resize(full.render(x, y, yaw, variation=False), (320, 240), interpolation=cv2.INTER_AREA)
+        b = half.render(x, y, yaw, variation=False)
+        assert np.abs(a.astype(int) - b).mean() < 3.0            # grey levels; marking vs floor is ~140
+        painted = (a.min(axis=2) > 180) | ((a[:, :, 2] > 180) & (a[:, :, 0] < 100))
+        assert painted.sum() > 200
+        assert (((b.min(axis=2) > 180) | ((b[:, :, 2] > 180) & (b[:, :, 0] < 100))) == painted).mean() > 0.98
+    # per-pixel noise: the 320 camera's is the 640 camera's averaged over 2x2 pixels
+    flat = [SimpleNamespace(kind="white", points=np.array([[50.0, 50.0], [51.0, 50.0]]), width_m=0.05, dashed=False)]
+    quiet = {"gain_range": [1.0, 1.0], "offset_range": [0.0, 0.0], "blur_sigma_range": [0.0, 0.0],
+             "floor_texture_std": 0.0, "noise_bank": 1}
+    noise_full = cv2.resize(CameraRenderer(CameraModel.default(), flat, quiet).render(0, 0, 0), (320, 240),
+                            interpolation=cv2.INTER_AREA)[200:, :, 0].std()
+    noise_half = CameraRenderer(half_cam, flat, quiet).render(0, 0, 0)[200:, :, 0].std()
+    assert noise_half == pytest.approx(noise_full, rel=0.25) and noise_half > 0.5

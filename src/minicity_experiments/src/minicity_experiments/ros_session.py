@@ -216,7 +216,8 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
     """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
-    ``intersection``: None, or a dict of intersection.launch args (model, checkpoint, threshold, ...).
+    ``intersection``: None, or a dict of sil_intersections.launch args (model, checkpoint, threshold;
+    vehicles defaults to the session's cars) for the intersection computers, one per intersection of the map.
     The simulator ends the session after ``duration_s`` sim seconds; returns the recorded bag paths.
     ``extra_detectors``: [(label, model)] further failure_detector nodes evaluated side by side
     (no warnings; estimates on /intersection/<label>/failure_estimates).
@@ -234,10 +235,16 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
         for k, (name, mode) in enumerate(cars):
             session.launch("launch/car.launch", car=name, failure=mode, seed=seed * 100 + k, map=map_name)
         if intersection is not None:
-            session.launch("launch/intersection.launch", map=map_name, **intersection)
+            # one intersection computer per intersection of the map, as minicity_sil.launch starts them
+            from minicity_common.map import load_map
+            ids = ",".join(load_map(map_name).intersections)
+            args = {"vehicles": "[" + ",".join(n for n, _ in cars) + "]", **intersection}
+            session.launch("launch/sil_intersections.launch", ids=ids, map=map_name, **args)
         for label, model in extra_detectors:
+            from minicity_common.map import load_map
             session.rosrun("intersection_manager", "failure_detector", f"__name:=failure_detector_{label}",
                            f"_model:={model}", f"_map_name:={map_name}", "_send_warnings:=false",
+                           f"_intersection_id:={next(iter(load_map(map_name).intersections))}",
                            "_vehicles:=[" + ",".join(n for n, _ in cars) + "]",
                            f"_estimates_topic:=/intersection/{label}/failure_estimates")
         for name, _ in cars:

@@ -16,4 +16,7 @@ offset_range: [-15.0, 15.0]        # grey levels, per-frame brightness offset ra
 blur_sigma_range: [0.0, 1.0]       # px, per-frame Gaussian blur sigma range; < 0.3 = no blur (default [0, 1])
 noise_std: 3.0                     # grey levels, per-pixel Gaussian noise std dev (default 3.0; 0 = off)
 noise_bank: 4                      # count, pre-generated noise frames cycled randomly (default 4)
+reference_width: 640               # px, camera width at which blur_sigma_range and noise_std are given; a camera
+                                   # of another width scales both by width/reference_width (the SIL's 320x240
+                                   # camera: half), so its frames match 640x480 ones downscaled (default 640)
 seed: 0                            # rng seed of the per-frame variation (default 0)

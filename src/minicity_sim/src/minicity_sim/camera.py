@@ -38,11 +38,14 @@ class RenderParams:
     blur_sigma_range: list = field(default_factory=lambda: [0.0, 1.0])  # px, Gaussian blur sigma per frame
     noise_std: float = 3.0                # grey levels, per-pixel Gaussian noise
     noise_bank: int = 4                   # pre-generated noise frames (rendering speed)
+    reference_width: int = 640            # px, camera width blur_sigma_range and noise_std are given at
     seed: int = 0                         # rng seed of the per-frame variation
 
     def validate(self, origin: str = "CameraRenderer") -> None:
         if not (isinstance(self.texture_resolution_m, (int, float)) and self.texture_resolution_m > 0):
             raise ParameterError(f"{origin}: texture_resolution_m must be > 0, got {self.texture_resolution_m}")
+        if isinstance(self.reference_width, bool) or not isinstance(self.reference_width, int) or self.reference_width < 1:
+            raise ParameterError(f"{origin}: reference_width must be an integer >= 1 px, got {self.reference_width!r}")
 
 
 def load_render_params(path=DEFAULT_RENDER) -> dict:
@@ -88,12 +91,20 @@ class CameraRenderer:
         self._world_from_tex = np.linalg.inv(self._tex_from_world)
         self._ground_mask = self._visible_ground_mask()
         cam = self.camera
+        # only rows with visible ground are warped: the rows near and above the horizon map to huge,
+        # cache-hostile texture areas and are background anyway (the warp is 3x faster cropped)
+        ground_rows = np.flatnonzero(self._ground_mask.any(axis=1))
+        self._rows = (int(ground_rows[0]), int(ground_rows[-1]) + 1) if len(ground_rows) else (0, 0)
+        self._crop_from_image = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -self._rows[0]], [0.0, 0.0, 1.0]])
         self._background = np.empty((cam.height, cam.width, 3), np.uint8)
         self._background[:] = np.asarray(p["background_bgr"], np.uint8)
+        # blur and noise are given in pixels of a reference_width camera: a binned camera (the SIL's
+        # 320x240) gets them scaled, so its frames look like the reference frames downscaled
+        self._pixel_scale = cam.width / p["reference_width"]
         self._noise = []
         if p["noise_std"] > 0:
             for _ in range(max(1, int(p["noise_bank"]))):
-                n = self.rng.normal(0.0, p["noise_std"], (cam.height, cam.width, 3))
+                n = self.rng.normal(0.0, p["noise_std"] * self._pixel_scale, (cam.height, cam.width, 3))
                 self._noise.append((np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8)))
 
     def _draw_marking(self, tex, m):
@@ -127,17 +138,21 @@ class CameraRenderer:
     def render(self, x: float, y: float, yaw: float, variation: bool = True) -> np.ndarray:
         """bgr8 image [H,W,3] of the car camera at world pose (x, y, yaw); variation: lighting/blur/noise."""
         cam, p = self.camera, self.params
-        H = self.image_from_texture(x, y, yaw)
-        img = cv2.warpPerspective(self.texture, H, (cam.width, cam.height), flags=cv2.INTER_LINEAR,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=tuple(int(v) for v in p["floor_bgr"]))
-        cv2.copyTo(self._background, 255 - self._ground_mask, img)
+        img = self._background.copy()
+        r0, r1 = self._rows
+        if r1 > r0:
+            H = self._crop_from_image @ self.image_from_texture(x, y, yaw)
+            ground = cv2.warpPerspective(self.texture, H, (cam.width, r1 - r0), flags=cv2.INTER_LINEAR,
+                                         borderMode=cv2.BORDER_CONSTANT,
+                                         borderValue=tuple(int(v) for v in p["floor_bgr"]))
+            cv2.copyTo(ground, self._ground_mask[r0:r1], img[r0:r1])
         if not variation:
             return img
         gain = self.rng.uniform(*p["gain_range"])
         offset = self.rng.uniform(*p["offset_range"])
         img = cv2.convertScaleAbs(img, alpha=gain, beta=offset)
-        sigma = self.rng.uniform(*p["blur_sigma_range"])
-        if sigma > 0.3:
+        sigma = self.rng.uniform(*p["blur_sigma_range"]) * self._pixel_scale
+        if sigma > 0.3 * self._pixel_scale:     # below 0.3 reference px a blur changes nothing
             img = cv2.GaussianBlur(img, (0, 0), sigma)
         if self._noise:
             plus, minus = self._noise[self.rng.integers(len(self._noise))]
