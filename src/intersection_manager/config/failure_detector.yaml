@@ -68,7 +68,9 @@ watch_radius_m: 5.0
 # and its entrance zones (who gets warnings); null = any. Default I0. intersection.launch sets it,
 # and the node refuses an id that is not an intersection of map_name.
 intersection_id: I0
-# Map name given to minicity_common.map.load_map. Default minicity.
+# Map name given to minicity_common.map.load_map: the map this intersection computer runs on; a
+# lane-frame network computes its features on it (the checkpoint's recorded map_name is only
+# information). Default minicity.
 map_name: minicity
 
 # ---- node only (nodes/failure_detector) ----------------------------------------------------------

@@ -21,7 +21,7 @@ import json
 import math
 import os
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -187,6 +187,7 @@ class NetworkDetector:
         self.name = name or DISPLAY_NAMES[kind]
         self.L = preprocessor.L
         self.rate_hz = preprocessor.rate_hz
+        self.trained_map_name = preprocessor.map_name   # load_detector keeps the checkpoint's here
         self.n_params = count_parameters(model)
         self._traced = None     # None: not tried yet; False: eager only
         # saturated recurrent units (far out-of-distribution poses) produce subnormal floats,
@@ -237,11 +238,16 @@ def shipped_model_files(models_dir=None) -> list[Path]:
 
 
 def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz: float | None = None,
-                  models_dir=None):
+                  models_dir=None, map_name: str | None = None):
     """A :class:`Detector` from a checkpoint/baseline file, or a shipped model's name (e.g. "lstm").
 
     Names are looked up as ``<models_dir>/<name>.safetensors`` then ``<name>.json`` (default
     models_dir: the package's ``models/`` directory).
+
+    ``map_name``: the map the detector runs on (the intersection computer's). A lane-frame network
+    (preprocessing anchor ``lane``) computes its features on that map's lanes; the map the
+    checkpoint was trained on is information only, kept as ``trained_map_name``. None: the
+    checkpoint's map. Other anchors and the baselines use no map.
     """
     path = Path(path_or_name)
     if not path.is_file():
@@ -270,4 +276,13 @@ def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz:
             raise CheckpointError(f"{path}: baseline expects {detector.rate_hz} Hz, caller uses {expected_rate_hz} Hz")
         return detector
     loaded = load_checkpoint(path, expected_L, expected_rate_hz)
-    return NetworkDetector(loaded.model, loaded.preprocessor, loaded.meta["kind"], loaded.meta)
+    preprocessor = loaded.preprocessor
+    trained_map_name = preprocessor.map_name
+    if map_name is not None and preprocessor.anchor == "lane" and str(map_name) != trained_map_name:
+        from minicity_common.map import load_map
+
+        load_map(str(map_name))          # an unknown map fails here, not at the first window
+        preprocessor = replace(preprocessor, map_name=str(map_name))
+    detector = NetworkDetector(loaded.model, preprocessor, loaded.meta["kind"], loaded.meta)
+    detector.trained_map_name = trained_map_name
+    return detector
