@@ -360,7 +360,8 @@ class BatchCity:
                     overrides.setdefault("model", str(detector))
                 dparams = load_detector_params(**{"map_name": self.map.name, **overrides})
             if isinstance(detector, (str, Path)):
-                detector = load_detector(str(detector), expected_L=dparams.L, expected_rate_hz=dparams.rate_hz)
+                detector = load_detector(str(detector), expected_L=dparams.L, expected_rate_hz=dparams.rate_hz,
+                                         map_name=self.map.name)
             self.detector = detector
         if isinstance(reservation_params, ReservationParams):
             rparams = reservation_params
