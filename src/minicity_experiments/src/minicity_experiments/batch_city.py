@@ -273,13 +273,14 @@ class BatchCity:
             and :attr:`reservation_step` are its computer's (every intersection's are in
             :attr:`intersections`, :attr:`controllers`).
         near_box_margin_m: events / distances within this of a box count as at the intersection.
+        planner_params: PlannerParams of every car (default planner.yaml), e.g. ``route_mode: mission``.
     """
 
     def __init__(self, cars, detector="lstm", seed: int = 0, *, warnings: bool = True,
                  reservations: bool = True, scenario=None, routes=None, city_map="minicity",
                  detector_params=None, reservation_params=None, client_params=None,
                  world_dt_s: float = 0.01, control_period_s: float = 0.05, intersection_id: str = "I0",
-                 near_box_margin_m: float = 0.5, lane_observation: bool = True):
+                 near_box_margin_m: float = 0.5, lane_observation: bool = True, planner_params=None):
         from minicity_experiments.lane_observation import LaneObservationModel, LaneObservationParams
         from intersection_manager.intersection_step import (RESERVATION, RESERVATION_CONFIG, DetectorStep,
                                                             IntersectionStep, ReservationNodeParams, controller_for,
@@ -323,6 +324,8 @@ class BatchCity:
         from minicity_autonomy.car_step import load_autonomy_params
 
         autonomy = replace(load_autonomy_params(), intersection=client_params or load_client_params())
+        if planner_params is not None:
+            autonomy = replace(autonomy, planner=planner_params)
         self.fleet = FleetDriver(self.world, [m for _, m in cars], seed=int(s_fleet.generate_state(1)[0]),
                                  detections=self.lanes, reserve=self._reserve, release=self._release,
                                  mocap="external", autonomy_params=autonomy)

@@ -4,6 +4,11 @@ Starts the SIL city, one car.launch per car and rosbag record on a private ROS m
 then reads the bag's ground-truth poses and collision events and reports, per car, intersection
 passages and the turns taken, lane keeping (|lateral offset| p50/p99 outside the intersection box),
 mean speed and road departures, plus car-car collisions.
+
+``--batch`` runs the headless batch city instead (:mod:`minicity_experiments.city_eval`: the nodes'
+step functions in one process, every car on an endless seeded mission, one intersection computer
+per intersection) and scores missions, passages through every intersection and roundabout,
+collisions, deadlocks, red-light violations and lane keeping (``--json``, ``--markdown``).
 """
 import json
 import tempfile
@@ -19,7 +24,7 @@ def add_arguments(parser):
     parser.add_argument("--modes", default="nominal",
                         help="comma-separated mode per car (the last one repeats); default nominal")
     parser.add_argument("--minutes", type=float, default=5.0, help="sim minutes to drive (default 5)")
-    parser.add_argument("--rtf", type=float, default=1.0, help="sim seconds per wall second (default 1)")
+    parser.add_argument("--rtf", type=float, default=None, help="sim seconds per wall second (default 1; live only)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--map", default="minicity")
     parser.add_argument("--no-camera", action="store_true",
@@ -28,6 +33,15 @@ def add_arguments(parser):
                         help="also run the intersection computer (reservations, warnings) with this detector")
     parser.add_argument("--out", default=None, help="directory for the bag and results (default: a temp dir)")
     parser.add_argument("--json", default=None, help="write the results as json here")
+    parser.add_argument("--batch", action="store_true",
+                        help="headless batch city (no ROS): cars on endless seeded missions, lights, roundabout, "
+                             "one intersection computer per intersection; scored from the ground truth")
+    parser.add_argument("--markdown", default=None, help="--batch: write a markdown summary here")
+    parser.add_argument("--deadlock-s", type=float, default=30.0,
+                        help="--batch: no car moving and none held by a light for longer than this is a deadlock "
+                             "(s, default 30)")
+    parser.add_argument("--stuck-s", type=float, default=200.0,
+                        help="--batch: a car standing still longer than this in one go is stuck (s, default 200)")
 
 
 def read_bag_topics(bag) -> set:
@@ -59,7 +73,41 @@ def evaluate_bag(bag, city_map, names) -> dict:
     return {"cars": cars, "collisions": collisions}
 
 
+def run_batch(args) -> int:
+    """``--batch``: check every argument, run the batch city, print and write the summary."""
+    import sys
+
+    from minicity_experiments.city_eval import CityEvalConfig, markdown, run_city_eval
+
+    live_only = [flag for flag, given in (("--rtf", args.rtf is not None), ("--no-camera", args.no_camera),
+                                          ("--out", args.out is not None)) if given]
+    if live_only:
+        raise SystemExit(f"minicity drive-eval: {', '.join(live_only)} only apply to the live SIL, not to --batch")
+    for flag, path in (("--json", args.json), ("--markdown", args.markdown)):
+        if path is not None and not Path(path).resolve().parent.is_dir():
+            raise SystemExit(f"minicity drive-eval: {flag} {path}: directory {Path(path).parent} does not exist")
+    modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
+    config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
+                            detector=args.intersection, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s)
+    try:
+        config.check()
+    except ValueError as exc:
+        raise SystemExit(f"minicity drive-eval: {exc}") from None
+    result = run_city_eval(config, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    text = markdown(result)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    if args.markdown:
+        Path(args.markdown).write_text(text)
+    return 0 if result["passed"] else 1
+
+
 def run(args) -> int:
+    if args.batch:
+        return run_batch(args)
+    if args.markdown is not None:
+        raise SystemExit("minicity drive-eval: --markdown needs --batch")
     from minicity_experiments.ros_session import run_sil_session
     from minicity_common.map import load_map
 
@@ -73,7 +121,7 @@ def run(args) -> int:
     intersection = None
     if args.intersection:
         intersection = {"model": args.intersection, "vehicles": "[" + ",".join(n for n, _ in cars) + "]"}
-    bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=args.rtf, seed=args.seed,
+    bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=1.0 if args.rtf is None else args.rtf, seed=args.seed,
                            map_name=args.map, camera=not args.no_camera, intersection=intersection)
     result = evaluate_bag(bags[0], load_map(args.map), [n for n, _ in cars])
     result.update(bag=recorded_path(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)

@@ -1,0 +1,432 @@
+"""Batch-city driving evaluation (``minicity drive-eval --batch``): N cars on missions in the city.
+
+Runs :class:`minicity_experiments.batch_city.BatchCity` (the nodes' step functions: a CarStep per
+car fed mocap samples and stamped perception, one intersection computer per intersection of the
+map) with every car on an endless seeded mission (planner ``route_mode: mission``), spawned evenly
+over the road lanes (:meth:`minicity_common.map.CityMap.spawn_poses`), and scores the ground truth
+every control period (20 Hz):
+
+* **missions**: destinations each car reached (the planner's mission);
+* **passages**: completed passages (entered and left) through each intersection box and each
+  roundabout (its ring, entry and exit strips), per car; the cars that never passed some of them;
+* **collisions**: the world's footprint contacts between two cars (nominal pairs are the ones that
+  count for the verdict);
+* **red-light violations**: a car's front bumper crossing the stop line of a signalized approach
+  (within half a lane of the line's middle, heading along the approach) while the controller shows
+  red on it; **yellow violations**: crossing during a yellow at whose onset the car could have
+  stopped comfortably, judged ``light_delivery_s`` after the onset (the latest a car hears the
+  2 Hz signal_state): its front bumper was at least the stopping distance (``stop_lag`` then
+  ``yellow_decel`` of planner.yaml) plus ``yellow_margin_m`` before its stop point;
+* **deadlock**: the fleet is deadlocked when for more than ``deadlock_s`` no car moved (true speed
+  below ``moving_speed_mps``) and no car was held by a red or yellow light (a light always changes);
+  a car is **stuck** when it stood still for more than ``stuck_s`` in one go (longer than any red
+  light plus a queue should make it wait), whatever held it;
+* **lane keeping**: |lateral offset| p50/p99 from the nearest lane centre outside the intersection
+  boxes (:func:`minicity_sim.trajectory_metrics.lateral_offsets`), road departures (world events);
+* **speed**: sim seconds per wall second of the whole run (``x_real_time``).
+
+``passed`` is the verdict: no collision among nominal cars, no deadlock, no stuck nominal car, no
+red-light or yellow violation by a nominal car, every nominal car reached a destination and passed
+every intersection and roundabout (``require_all_passages``), no road departure.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from minicity_common.traffic_light import RED, YELLOW
+
+HOLD_BY_LIGHT = ("red_light", "yellow_light")
+
+
+@dataclass
+class CityEvalConfig:
+    """What to run and how to judge it (units in the names)."""
+
+    map_name: str = "city"
+    cars: int = 12
+    minutes: float = 30.0
+    seed: int = 0
+    modes: tuple = ("nominal",)          # one per car, the last one repeats
+    detector: str = None                 # the intersection computers' FailureNet (None: lights only)
+    deadlock_s: float = 30.0
+    stuck_s: float = 200.0
+    moving_speed_mps: float = 0.02
+    light_delivery_s: float = 0.5
+    yellow_margin_m: float = 0.05
+    require_all_passages: bool = True
+    lane_observation: bool = True
+
+    def check(self):
+        """ValueError naming the argument when one is out of range; the map must load."""
+        from failure_injection.modes import MODES
+
+        if isinstance(self.cars, bool) or not isinstance(self.cars, int) or self.cars < 1:
+            raise ValueError(f"--cars must be an integer >= 1, got {self.cars!r}")
+        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value <= 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.yellow_margin_m) and self.yellow_margin_m >= 0):
+            raise ValueError(f"--yellow-margin-m must be a finite number >= 0, got {self.yellow_margin_m!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"--seed must be an integer >= 0, got {self.seed!r}")
+        bad = [m for m in self.modes if m not in MODES]
+        if bad or not self.modes:
+            raise ValueError(f"--modes: unknown mode(s) {bad}; expected {', '.join(MODES)}")
+        city_map = self.load_map()
+        usable = sum(max(city_map.lanes[lid].length - 1.6, 0.0) for lid in city_map.road_lane_ids())
+        if usable / self.cars < 1.0:
+            raise ValueError(f"--cars {self.cars}: map {city_map.name!r} has room for at most "
+                             f"{int(usable)} cars spaced 1 m apart on its road lanes")
+        return city_map
+
+    def load_map(self):
+        from minicity_common.map import load_map
+
+        try:
+            return load_map(self.map_name)
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"--map {self.map_name!r}: {exc}") from None
+
+    def car_modes(self) -> list:
+        modes = list(self.modes)
+        return (modes + [modes[-1]] * self.cars)[:self.cars]
+
+
+class _Approach:
+    """A signalized approach's stop line in the world: middle, direction along the lane, normal."""
+
+    def __init__(self, iid, approach, city_map):
+        self.iid, self.lane_id = iid, approach.lane_id
+        self.mid = approach.stop_line.mean(axis=0)
+        self.heading = float(city_map.lanes[approach.lane_id].headings[-1])
+        self.along = np.array([math.cos(self.heading), math.sin(self.heading)])
+        self.normal = np.array([-self.along[1], self.along[0]])
+
+
+class CityMonitor:
+    """Scores a :class:`BatchCity` from its ground truth, one call per control period."""
+
+    def __init__(self, bc, config: CityEvalConfig):
+        from minicity_autonomy.planner import load_planner_params
+
+        self.bc, self.cfg = bc, config
+        m = bc.map
+        self.map = m
+        self.n = bc.n
+        self.regions = list(m.intersections) + list(m.roundabouts)
+        self.passages = {nm: {r: 0 for r in self.regions} for nm in bc.names}
+        self.region_now = [None] * self.n
+        self.signal_ids = [iid for iid, it in m.intersections.items() if it.control == "signal"]
+        self.approaches = [_Approach(iid, ap, m) for iid in self.signal_ids
+                           for ap in m.intersections[iid].approaches]
+        self.half_lane = 0.5 * m.lane_width + 0.1
+        self._before = np.full((self.n, len(self.approaches)), np.nan)   # m of the front bumper before each line
+        self._colour = {}        # approach lane -> colour at the previous tick
+        self.red_violations, self.yellow_violations = [], []
+        self._yellow_watch = {}  # (car, approach lane) -> {"onset", "judge_t", "could_stop"}
+        p = load_planner_params()
+        self.stop_lag, self.yellow_decel = p.stop_lag, p.yellow_decel
+        self.stop_point_m = p.stop_line_margin - p.car_front_reach   # front bumper before the line when stopped
+        self.still_since = [None] * self.n
+        self.longest_still = [0.0] * self.n
+        self.longest_still_at = [None] * self.n
+        self.stuck = []
+        self._stuck_now = [False] * self.n
+        self.fleet_still_since = None
+        self.fleet_longest_still = 0.0
+        self.deadlocks = []
+        self._deadlocked = False
+        self.reasons = [dict() for _ in range(self.n)]    # stop reason -> control ticks
+        self.ticks = 0
+        self.reach = bc.world.params.length - bc.world.params.rear_overhang
+
+    def _stopping_distance(self, v: float) -> float:
+        return v * self.stop_lag + v * v / (2.0 * self.yellow_decel)
+
+    def update(self, t: float):
+        bc, w = self.bc, self.bc.world
+        poses, speeds = w.poses, w.state[:, 3]
+        self.ticks += 1
+        centres = w.footprints().mean(axis=1)
+        for i in range(self.n):
+            x, y = float(centres[i, 0]), float(centres[i, 1])
+            region = self.map.in_intersection(x, y) or self.map.in_roundabout(x, y)
+            prev = self.region_now[i]
+            if prev is not None and region != prev:
+                self.passages[bc.names[i]][prev] += 1
+            self.region_now[i] = region
+            out = bc.fleet.outputs[i]
+            reason = (out.plan.stop_reason or "driving") if out is not None and out.plan is not None else "none"
+            self.reasons[i][reason] = self.reasons[i].get(reason, 0) + 1
+        self._lights(t, poses, speeds)
+        self._standstill(t, speeds)
+
+    # ---- lights ------------------------------------------------------------------------------
+    def _lights(self, t, poses, speeds):
+        front = poses[:, :2] + self.reach * np.column_stack((np.cos(poses[:, 2]), np.sin(poses[:, 2])))
+        states = {iid: self.bc.controllers[iid].signal.state(t) for iid in self.signal_ids}
+        for k, ap in enumerate(self.approaches):
+            colour = states[ap.iid][ap.lane_id].colour
+            rel = front - ap.mid
+            before = -(rel @ ap.along)
+            lateral = np.abs(rel @ ap.normal)
+            aligned = np.abs((poses[:, 2] - ap.heading + math.pi) % (2 * math.pi) - math.pi) < math.pi / 3
+            on_lane = aligned & (lateral <= self.half_lane)
+            if colour == YELLOW and self._colour.get(ap.lane_id) != YELLOW:
+                for i in np.flatnonzero(on_lane & (before > 0) & (before < 4.0)):
+                    self._yellow_watch[(int(i), ap.lane_id)] = {"onset": t, "judge_t": t + self.cfg.light_delivery_s,
+                                                                "could_stop": None}
+            now = np.where(on_lane, before, np.nan)
+            for key in [key for key in self._yellow_watch if key[1] == ap.lane_id]:
+                watch, i = self._yellow_watch[key], key[0]
+                if colour != YELLOW:
+                    del self._yellow_watch[key]
+                elif watch["could_stop"] is None and t >= watch["judge_t"] - 1e-9:
+                    room = float(before[i]) - self.stop_point_m - self.cfg.yellow_margin_m
+                    watch["could_stop"] = bool(on_lane[i] and before[i] > 0
+                                               and self._stopping_distance(max(float(speeds[i]), 0.0)) <= room)
+            was = self._before[:, k]
+            with np.errstate(invalid="ignore"):
+                crossed = np.flatnonzero((was > 0) & (was < 0.5) & (now <= 0))
+            for i in crossed:
+                event = {"t": round(t, 3), "car": self.bc.names[i], "mode": self.bc.modes[i],
+                         "intersection": ap.iid, "approach": ap.lane_id, "colour": colour,
+                         "speed_mps": round(float(speeds[i]), 3)}
+                watch = self._yellow_watch.get((int(i), ap.lane_id))
+                if colour == RED:
+                    self.red_violations.append(event)
+                elif colour == YELLOW and watch is not None and watch["could_stop"]:
+                    self.yellow_violations.append(dict(event, yellow_onset_t=round(watch["onset"], 3)))
+            self._before[:, k] = now
+            self._colour[ap.lane_id] = colour
+
+    # ---- standstill, deadlock ----------------------------------------------------------------
+    def _standstill(self, t, speeds):
+        moving = np.abs(speeds) > self.cfg.moving_speed_mps
+        for i in range(self.n):
+            if moving[i]:
+                self.still_since[i] = None
+                self._stuck_now[i] = False
+                continue
+            if self.still_since[i] is None:
+                self.still_since[i] = t
+            still = t - self.still_since[i]
+            if still > self.longest_still[i]:
+                self.longest_still[i] = still
+                self.longest_still_at[i] = [round(float(v), 2) for v in self.bc.world.poses[i, :2]]
+            if still > self.cfg.stuck_s and not self._stuck_now[i]:
+                self._stuck_now[i] = True
+                out = self.bc.fleet.outputs[i]
+                self.stuck.append({"t": round(t, 3), "car": self.bc.names[i], "mode": self.bc.modes[i],
+                                   "since": round(self.still_since[i], 3),
+                                   "reason": out.plan.stop_reason if out is not None else None,
+                                   "lane": out.plan.lane_id if out is not None else None})
+        held = any(out is not None and out.plan is not None and out.plan.stop_reason in HOLD_BY_LIGHT
+                   for out in self.bc.fleet.outputs)
+        if np.any(moving) or held:
+            if self._deadlocked:
+                self.deadlocks[-1]["until"] = round(t, 3)
+            self.fleet_still_since, self._deadlocked = None, False
+            return
+        if self.fleet_still_since is None:
+            self.fleet_still_since = t
+        still = t - self.fleet_still_since
+        self.fleet_longest_still = max(self.fleet_longest_still, still)
+        if still > self.cfg.deadlock_s and not self._deadlocked:
+            self._deadlocked = True
+            self.deadlocks.append({"since": round(self.fleet_still_since, 3), "until": None,
+                                   "reasons": {nm: out.plan.stop_reason for nm, out in
+                                               zip(self.bc.names, self.bc.fleet.outputs) if out is not None}})
+
+
+def spawn_poses(city_map, n: int, seed: int) -> list:
+    """n starts (lane_id, s) spread evenly over the road lanes, the phase drawn from the seed."""
+    return city_map.spawn_poses(n, np.random.default_rng([seed, 15]))
+
+
+def build_city(config: CityEvalConfig, city_map=None, spawns=None):
+    """The :class:`BatchCity` of a config: every car on an endless seeded mission, spawned by
+    :func:`spawn_poses` (or at ``spawns`` [(lane_id, s)])."""
+    from minicity_autonomy.planner import load_planner_params
+    from minicity_experiments.batch_city import BatchCity
+
+    city_map = city_map if city_map is not None else config.check()
+    names = [f"car{i + 1}" for i in range(config.cars)]
+    planner = load_planner_params(route_mode="mission", mission_kind="endless")
+    spawns = spawns if spawns is not None else spawn_poses(city_map, config.cars, config.seed)
+    return BatchCity(list(zip(names, config.car_modes())), config.detector, seed=config.seed, scenario=spawns,
+                     city_map=city_map, intersection_id=next(iter(city_map.intersections)),
+                     planner_params=planner, lane_observation=config.lane_observation)
+
+
+def drive(bc, config: CityEvalConfig, progress=None, setup_s: float = 0.0) -> dict:
+    """Run ``bc`` for ``config.minutes`` of sim time scored by a :class:`CityMonitor`; the result
+    dict (see :func:`summarize`). ``progress(text)`` gets a line every sim minute."""
+    from minicity_sim.trajectory_metrics import lateral_offsets
+
+    monitor = CityMonitor(bc, config)
+    n_steps = int(round(config.minutes * 60.0 / bc.world.dt))
+    per_tick = max(int(round(bc.control_period_s / bc.world.dt)), 1)
+    wall, cpu = time.perf_counter(), time.process_time()
+    next_report = bc.world.t + 60.0
+    for _ in range(n_steps):
+        bc.step()
+        if bc.world.steps % per_tick == 0:
+            monitor.update(bc.world.t)
+        if progress is not None and bc.world.t + 1e-9 >= next_report:
+            next_report += 60.0
+            reached = sum(len(d.planner.mission.reached) for d in bc.fleet.drivers if d.planner.mission is not None)
+            progress(f"t {bc.world.t:7.1f} s  wall {time.perf_counter() - wall:7.1f} s  destinations {reached}  "
+                     f"collisions {sum(e.kind == 'collision' for e in bc.world.events)}  "
+                     f"red {len(monitor.red_violations)}  stuck {len(monitor.stuck)}")
+    run_wall_s, run_cpu_s = time.perf_counter() - wall, time.process_time() - cpu
+    result = summarize(bc, monitor, bc.finish(), config, run_wall_s, setup_s, lateral_offsets)
+    result["overall"].update(cpu_s=round(run_cpu_s, 1),
+                             x_real_time_per_cpu_s=round(result["overall"]["sim_s"] / max(run_cpu_s, 1e-9), 3))
+    return result
+
+
+def run_city_eval(config: CityEvalConfig, progress=None) -> dict:
+    """Check the config, build the city and drive it (see :func:`drive`)."""
+    city_map = config.check()
+    wall = time.perf_counter()
+    bc = build_city(config, city_map)
+    return drive(bc, config, progress, time.perf_counter() - wall)
+
+
+def summarize(bc, monitor, res, config, run_wall_s, setup_s, lateral_offsets) -> dict:
+    nominal = {nm for nm, m in zip(bc.names, bc.modes) if m == "nominal"}
+    cars = {}
+    departures = {nm: 0 for nm in bc.names}
+    collisions = []
+    for ev in bc.world.events:
+        if ev.kind == "road_departure":
+            for k in ev.cars:
+                departures[bc.names[k]] += 1
+        elif ev.kind == "collision":
+            pair = [bc.names[k] for k in ev.cars]
+            collisions.append({"t": round(ev.t, 3), "cars": pair, "x": round(ev.x, 3), "y": round(ev.y, 3),
+                               "nominal_pair": all(nm in nominal for nm in pair)})
+    for i, nm in enumerate(bc.names):
+        poses = res.poses[:, i]
+        d = lateral_offsets(bc.map, poses)
+        step = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
+        mission = bc.fleet.drivers[i].planner.mission
+        reached = len(mission.reached) if mission is not None else 0
+        missing = [r for r, k in monitor.passages[nm].items() if k == 0]
+        cars[nm] = {
+            "mode": bc.modes[i],
+            "destinations_reached": reached,
+            "passages": dict(monitor.passages[nm]),
+            "never_passed": missing,
+            "distance_m": round(float(step.sum()), 2),
+            "mean_speed_mps": round(float(step.sum() / max(res.duration_s, 1e-9)), 4),
+            "lateral_offset_p50_m": round(float(np.percentile(d, 50)), 4) if len(d) else None,
+            "lateral_offset_p99_m": round(float(np.percentile(d, 99)), 4) if len(d) else None,
+            "road_departures": departures[nm],
+            "longest_standstill_s": round(monitor.longest_still[i], 2),
+            "longest_standstill_at": monitor.longest_still_at[i],
+            "time_share_by_stop_reason": {k: round(v / max(monitor.ticks, 1), 4)
+                                          for k, v in sorted(monitor.reasons[i].items(), key=lambda kv: -kv[1])},
+        }
+    nom = [c for nm, c in cars.items() if nm in nominal]
+    p99 = [c["lateral_offset_p99_m"] for c in nom if c["lateral_offset_p99_m"] is not None]
+    red = [v for v in monitor.red_violations if v["car"] in nominal]
+    yellow = [v for v in monitor.yellow_violations if v["car"] in nominal]
+    stuck = [s for s in monitor.stuck if s["car"] in nominal]
+    missing = {nm: c["never_passed"] for nm, c in cars.items() if nm in nominal and c["never_passed"]}
+    overall = {
+        "destinations_reached": sum(c["destinations_reached"] for c in cars.values()),
+        "destinations_min_per_car": min(c["destinations_reached"] for c in nom) if nom else None,
+        "passages": {r: sum(c["passages"][r] for c in cars.values()) for r in monitor.regions},
+        "cars_missing_a_passage": missing,
+        "collisions_nominal": sum(c["nominal_pair"] for c in collisions),
+        "collisions_all": len(collisions),
+        "deadlocks": len(monitor.deadlocks),
+        "longest_fleet_standstill_not_at_a_light_s": round(monitor.fleet_longest_still, 2),
+        "stuck_cars": len(stuck),
+        "longest_standstill_s": round(max(monitor.longest_still), 2),
+        "red_light_violations_nominal": len(red),
+        "yellow_violations_nominal": len(yellow),
+        "red_light_violations_all": len(monitor.red_violations),
+        "road_departures_nominal": sum(c["road_departures"] for c in nom),
+        "lateral_offset_p99_m_max": round(max(p99), 4) if p99 else None,
+        "lateral_offset_p99_m_median": round(float(np.median(p99)), 4) if p99 else None,
+        "sim_s": round(res.duration_s, 3),
+        "wall_s": round(run_wall_s, 1),
+        "setup_wall_s": round(setup_s, 1),
+        "x_real_time": round(res.duration_s / max(run_wall_s, 1e-9), 3),
+    }
+    checks = {
+        "no_collision_among_nominal_cars": overall["collisions_nominal"] == 0,
+        "no_deadlock": overall["deadlocks"] == 0 and overall["stuck_cars"] == 0,
+        "no_red_light_violation": overall["red_light_violations_nominal"] == 0,
+        "no_yellow_violation": overall["yellow_violations_nominal"] == 0,
+        "every_car_reached_a_destination": bool(nom) and overall["destinations_min_per_car"] >= 1,
+        "every_car_passed_every_intersection_and_roundabout": not missing or not config.require_all_passages,
+        "no_road_departure": overall["road_departures_nominal"] == 0,
+    }
+    return {
+        "command": config_command(config),
+        "map": bc.map.name, "cars": config.cars, "minutes": config.minutes, "seed": config.seed,
+        "detector": config.detector, "lane_observation": config.lane_observation,
+        "definitions": {"deadlock_s": config.deadlock_s, "stuck_s": config.stuck_s,
+                        "moving_speed_mps": config.moving_speed_mps, "light_delivery_s": config.light_delivery_s,
+                        "yellow_margin_m": config.yellow_margin_m},
+        "regions": monitor.regions,
+        "passed": all(checks.values()), "checks": checks, "overall": overall, "per_car": cars,
+        "collisions": collisions, "red_light_violations": monitor.red_violations,
+        "yellow_violations": monitor.yellow_violations, "deadlocks": monitor.deadlocks, "stuck": monitor.stuck,
+    }
+
+
+def config_command(config: CityEvalConfig) -> str:
+    cmd = (f"minicity drive-eval --batch --map {config.map_name} --cars {config.cars} "
+           f"--minutes {config.minutes:g} --seed {config.seed}")
+    if tuple(config.modes) != ("nominal",):
+        cmd += f" --modes {','.join(config.modes)}"
+    if config.detector:
+        cmd += f" --intersection {config.detector}"
+    return cmd
+
+
+def markdown(result: dict) -> str:
+    """A short markdown report of :func:`run_city_eval`'s result."""
+    o = result["overall"]
+    lines = [f"# Batch city: {result['cars']} cars, {result['minutes']:g} sim min on `{result['map']}` "
+             f"(seed {result['seed']})", "",
+             f"`{result['command']}`", "",
+             f"Verdict: **{'passed' if result['passed'] else 'FAILED'}** "
+             + ", ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'NO'}" for k, v in result["checks"].items()), "",
+             f"{o['sim_s']:.0f} sim s in {o['wall_s']:.0f} wall s (x{o['x_real_time']:.2f} real time); "
+             f"destinations reached {o['destinations_reached']} (min per car {o['destinations_min_per_car']}); "
+             f"collisions among nominal cars {o['collisions_nominal']}; deadlocks {o['deadlocks']}, stuck cars "
+             f"{o['stuck_cars']} (longest standstill {o['longest_standstill_s']:.0f} s); red-light violations "
+             f"{o['red_light_violations_nominal']}, yellow {o['yellow_violations_nominal']}; road departures "
+             f"{o['road_departures_nominal']}; lateral p99 max {100 * (o['lateral_offset_p99_m_max'] or 0):.1f} cm.",
+             ""]
+    regions = result["regions"]
+    lines.append("| car | mode | destinations | " + " | ".join(regions) + " | distance m | mean speed m/s | "
+                 "p50 cm | p99 cm | departures | longest stop s |")
+    lines.append("|" + "---|" * (9 + len(regions)))
+    for nm, c in result["per_car"].items():
+        p50, p99 = c["lateral_offset_p50_m"], c["lateral_offset_p99_m"]
+        lines.append(f"| {nm} | {c['mode']} | {c['destinations_reached']} | "
+                     + " | ".join(str(c["passages"][r]) for r in regions)
+                     + f" | {c['distance_m']:.0f} | {c['mean_speed_mps']:.3f} | "
+                     f"{'' if p50 is None else f'{100 * p50:.1f}'} | {'' if p99 is None else f'{100 * p99:.1f}'} | "
+                     f"{c['road_departures']} | {c['longest_standstill_s']:.0f} |")
+    lines += ["", "Passages: completed passages through each intersection box / roundabout. "
+              f"Deadlock: > {result['definitions']['deadlock_s']:g} s with no car moving and none held by a "
+              f"red or yellow light; stuck: one car standing > {result['definitions']['stuck_s']:g} s."]
+    if o["cars_missing_a_passage"]:
+        lines.append("Never passed: " + "; ".join(f"{nm}: {', '.join(r)}"
+                                                  for nm, r in o["cars_missing_a_passage"].items()) + ".")
+    return "\n".join(lines) + "\n"
+
