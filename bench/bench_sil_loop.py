@@ -6,7 +6,8 @@ Per car: the autonomy node's tick period (stamps of ``autonomy/cmd_raw``), the a
 simulator's pose (``ground_truth/pose``, stamped with the sim time it was computed for), of the lane
 detection (``lane_lines``, stamped with the pose the image was rendered from), of the autonomy
 command (``autonomy/cmd_raw``) and of the mux command the simulator applies (``ackermann_cmd``); a
-subscriber here sees the same ages as the node it stands beside (same host, same transport). Topic
+subscriber here sees the same ages as the node it stands beside (same host, same transport; on sim
+time, use_sim_time=true, ages are on the /clock, so quantized to its period). Topic
 rates, lane keeping (|lateral offset| outside the box, ground truth) and the load average are
 reported with each measurement (other jobs on the machine change the figures).
 
@@ -132,7 +133,7 @@ def measure(cars, seconds=SECONDS, map_name="minicity", launch_args=None, warmup
             def cb(msg):
                 if not recording[0]:
                     return
-                now = time.time()
+                now = rospy.get_time()     # the session's clock: wall time, or /clock on sim time
                 stamps[(car, topic)].append((now, msg.header.stamp.to_sec()))
                 if keep_pose:
                     poses[car].append(pose_xyyaw(msg)[1:])

@@ -11,6 +11,7 @@
   <arg name="map" default="minicity" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
   <arg name="use_sim_time" default="false"/>
   <arg name="real_time_factor" default="1.0"/>
+  <arg name="clock_rate" default="100" doc="Hz of /clock on sim time"/>
   <arg name="seed" default="0"/>
   <arg name="camera" default="true"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
@@ -28,6 +29,7 @@
     <arg name="map" value="$(arg map)"/>
     <arg name="use_sim_time" value="$(arg use_sim_time)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+    <arg name="clock_rate" value="$(arg clock_rate)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="camera" value="$(arg camera)"/>
     <arg name="camera_rate" value="$(arg camera_rate)"/>

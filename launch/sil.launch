@@ -10,6 +10,7 @@
   <arg name="duration" default="0" doc="s of sim time after which the simulator (and this launch) ends; 0 = forever"/>
   <arg name="camera" default="true" doc="render the forward cameras"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
+  <arg name="clock_rate" default="100" doc="Hz of /clock on sim time (divides the 100 Hz step rate)"/>
   <arg name="mocap_rate" default="100" doc="Hz per car"/>
   <arg name="intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="the SIL camera: front_camera.yaml binned to the lane detector's 320 px (car.launch sim:=true gives the detector the same file)"/>
   <arg name="extrinsics" default="$(find minicity_common)/config/camera/front_camera_mount.yaml"/>
@@ -25,6 +26,7 @@
     <param name="seed" value="$(arg seed)"/>
     <param name="duration" value="$(arg duration)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    <param name="clock_rate" value="$(arg clock_rate)"/>
     <param name="mocap/rate_hz" value="$(arg mocap_rate)"/>
   </node>
 

@@ -79,10 +79,18 @@ def test_sim_node_params_from_a_rosparam_dict():
     ({"seed": -1}, r"'seed' must be an integer >= 0"),
     ({"dt": 0.0}, r"need dt > 0"),
     ({"spawn": [["lane"]]}, r"'spawn' must be a list of \[lane_id, s\]"),
+    ({"clock_rate": 30.0}, r"'clock_rate' must divide the step rate 1/dt = 100 Hz"),
+    ({"clock_rate": 200.0}, r"'clock_rate' must divide"),
+    ({"clock_rate": 0.0}, r"'clock_rate' must divide"),
 ])
 def test_bad_sim_node_params_are_named(change, message):
     with pytest.raises(ValueError, match=message):
         params_from_dict(SimNodeParams, launch_like(**change), "/minicity_sim")
+
+
+def test_clock_rate_sets_the_steps_between_clock_messages():
+    assert params_from_dict(SimNodeParams, launch_like(), "/minicity_sim").clock_every == 1
+    assert params_from_dict(SimNodeParams, launch_like(clock_rate=25.0), "/minicity_sim").clock_every == 4
 
 
 def test_camera_sim_params_and_renderer_params():

@@ -6,6 +6,8 @@ seed: 0                  # rng seed of spawn placement and mocap noise (default 
 spawn: []                # optional [lane_id, s in m] per car; [] = seeded spread over the map's lanes (default [])
 dt: 0.01                 # s, world step (default 0.01 = 100 Hz; a multiple of vehicle integration_dt)
 real_time_factor: 1.0    # sim s per wall s on sim time (default 1.0; 0 = as fast as possible)
+clock_rate: 100.0        # Hz, /clock messages on sim time, every node receives each (default 100 = every step;
+                         # must divide 1/dt; timers on sim time fire on these ticks)
 perception:              # the lidar stand-in: other cars a car's own sensors see
   range_m: 3.5           # m, sensing range (default 3.0; 3.5 covers the box and the other stop lines from a stop line, which the all-way stop needs)
   fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)

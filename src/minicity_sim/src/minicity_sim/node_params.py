@@ -49,6 +49,7 @@ class SimNodeParams:
     duration: float = 0.0               # s of sim time, 0 = run forever
     dt: float = 0.01                    # s, world step
     real_time_factor: float = 1.0       # sim s per wall s on sim time, 0 = as fast as possible
+    clock_rate: float = 100.0           # Hz, /clock publications on sim time (a divisor of 1/dt)
     spawn: list = field(default_factory=list)     # optional [lane_id, s] per car
     perception: PerceptionParams = field(default_factory=PerceptionParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -62,6 +63,12 @@ class SimNodeParams:
         if self.dt <= 0 or self.duration < 0 or self.real_time_factor < 0:
             raise ParameterError(f"{origin}: need dt > 0, duration >= 0, real_time_factor >= 0 "
                                  f"(got {self.dt}, {self.duration}, {self.real_time_factor})")
+        require_finite(origin, clock_rate=self.clock_rate)
+        steps = 1.0 / (self.clock_rate * self.dt) if self.clock_rate > 0 else 0.0
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+            raise ParameterError(f"{origin}: 'clock_rate' must divide the step rate 1/dt = {1.0 / self.dt:g} Hz, "
+                                 f"got {self.clock_rate!r}")
+        self.clock_every = int(round(steps))
         if not isinstance(self.spawn, list) or not all(isinstance(s, (list, tuple)) and len(s) == 2
                                                       for s in self.spawn):
             raise ParameterError(f"{origin}: 'spawn' must be a list of [lane_id, s] per car, got {self.spawn!r}")
