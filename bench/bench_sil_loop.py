@@ -232,6 +232,8 @@ def bench():
             {"benchmark": name, "metric": "CPU, all nodes", "value": s["cpu_total_percent"], "unit": "% of a core", "target": "< 200"},
             {"benchmark": name, "metric": "load average (1 min) at the start", "value": s["load"][0], "unit": "", "target": ""},
         ]
+        rows += [{"benchmark": name, "metric": f"CPU {kind}", "value": value, "unit": "% of a core", "target": ""}
+                 for kind, value in _per_node_kind(r["cpu_percent"], cars).items() if value >= 0.5]
     return rows
 
 
