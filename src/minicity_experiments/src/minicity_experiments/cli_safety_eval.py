@@ -12,6 +12,17 @@ Per session: a *collision* is a World collision event involving B at the box (wi
 between A and B near the box below ``--near-miss-m``; the *warning lead time* is how long before B's
 footprint first entered the box the first active warning reached A (negative: after).
 
+On a map with signalized intersections (``--map city``) a session has ``--cars`` N >= 2 cars and
+:class:`~minicity_experiments.signal_crossing.SignalCrossingScenario` places them: car A nominal
+cross traffic whose light turns green, car B failing on a perpendicular approach timed to run its
+red light into A's crossing, car C queued behind A, the others nominal on seeded missions
+elsewhere in the city; one intersection computer per intersection (its light and detector). A
+collision is then any World collision event involving B near any box, a near miss B's smallest
+footprint distance to any car near a box, and each session also records whether B threatened
+anyone at all (:func:`~minicity_experiments.signal_crossing.threat_summary`: inside a box together
+with a nominal car, warnings off), the colour B entered on, nominal cars' entries on red and
+collisions among nominal cars only.
+
 Per mode: collision and near-miss rates with Wilson 95% intervals, the collision reduction
 1 - rate_on / rate_off with a paired bootstrap 95% interval, and the median lead time.
 Sessions are seeded from ``SeedSequence([seed, mode index, run])`` only, so results are identical
@@ -30,7 +41,9 @@ from pathlib import Path
 import numpy as np
 
 NOMINAL_NAME, FAILING_NAME = "carA", "carB"
+DEFAULT_MAP = "minicity"
 DEFAULT_DURATION_S = 60.0
+CITY_DURATION_S = 90.0       # the scenario aims at a green starting up to 60 s into the session
 DEFAULT_NEAR_MISS_M = 0.15
 TARGET_REDUCTION = 0.90
 
@@ -78,8 +91,8 @@ def session_outcome(res, failing: str = FAILING_NAME, nominal: str = NOMINAL_NAM
                     near_miss_m: float = DEFAULT_NEAR_MISS_M) -> dict:
     """Collision / near miss / lead time of one :class:`BatchCityResult`."""
     collisions = [e for e in res.events if e["kind"] == "collision" and failing in e["cars"] and e["near_box"]]
-    pair = res.min_distance.get(f"{nominal}|{failing}") or res.min_distance.get(f"{failing}|{nominal}")
-    min_d = pair["d"] if pair is not None else None
+    pairs = [v["d"] for k, v in res.min_distance.items() if failing in k.split("|")]
+    min_d = min(pairs) if pairs else None
     collided = bool(collisions)
     near_miss = (not collided) and min_d is not None and min_d < near_miss_m
     f_pass = res.passages.get(failing) or []
@@ -111,6 +124,19 @@ def session_outcome(res, failing: str = FAILING_NAME, nominal: str = NOMINAL_NAM
     }
 
 
+def car_names(n: int) -> list:
+    """carA (nominal cross traffic), carB (failing), carC, carD, ... (nominal)."""
+    if n < 2:
+        raise ValueError(f"--cars must be >= 2 (a nominal and a failing car), got {n!r}")
+    return [f"car{chr(ord('A') + k)}" if k < 26 else f"car{k + 1}" for k in range(n)]
+
+
+def map_is_signalized(map_name) -> bool:
+    from minicity_common.map import load_map
+
+    return any(it.signalized for it in load_map(map_name).intersections.values())
+
+
 def session_seed(seed: int, mode: str, run: int) -> int:
     from failure_injection.modes import MODES
 
@@ -121,16 +147,19 @@ def session_seed(seed: int, mode: str, run: int) -> int:
 _DETECTORS: dict = {}
 
 
-def _detector(spec):
+def _detector(spec, map_name: str = DEFAULT_MAP):
+    """The detector of ``spec`` (loaded once per worker and map); a lane-frame network computes its
+    features on ``map_name``, the map the intersection computers run on."""
     if not isinstance(spec, (str, Path)):
         return spec
-    key = str(spec)
+    key = (str(spec), str(map_name))
     if key not in _DETECTORS:
         from intersection_manager.checkpoint import load_detector
         from intersection_manager.intersection_step import load_detector_params
 
         p = load_detector_params()
-        _DETECTORS[key] = load_detector(key, expected_L=p.L, expected_rate_hz=p.rate_hz)
+        extra = {} if map_name == DEFAULT_MAP else {"map_name": str(map_name)}
+        _DETECTORS[key] = load_detector(key[0], expected_L=p.L, expected_rate_hz=p.rate_hz, **extra)
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(1)   # one core per worker; tiny batches anyway
     return _DETECTORS[key]
@@ -141,15 +170,44 @@ def run_session(job: dict) -> dict:
     from minicity_experiments.batch_city import BatchCity
 
     wall0 = time.perf_counter()
-    city = BatchCity([(NOMINAL_NAME, "nominal"), (FAILING_NAME, job["mode"])], _detector(job["detector"]),
+    map_name = job.get("map", DEFAULT_MAP)
+    names = car_names(job.get("cars", 2))
+    cars = [(nm, job["mode"] if nm == FAILING_NAME else "nominal") for nm in names]
+    extra = {}
+    scenario = job.get("scenario")
+    if map_name != DEFAULT_MAP:
+        from minicity_common.map import load_map
+        from minicity_experiments.signal_crossing import SignalCrossingScenario
+
+        city_map = load_map(map_name)
+        if scenario is None and map_is_signalized(map_name):
+            scenario = SignalCrossingScenario()
+        extra = {"city_map": city_map, "intersection_id": next(iter(city_map.intersections))}
+    city = BatchCity(cars, _detector(job["detector"], map_name),
                      seed=job["session_seed"], warnings=job["warnings"], reservations=job.get("reservations", True),
-                     detector_params=job.get("detector_params"), scenario=job.get("scenario"))
+                     detector_params=job.get("detector_params"), scenario=scenario, **extra)
     res = city.run(job["duration_s"], stop_when="unsafe_passed", settle_s=job.get("settle_s", 3.0))
     out = {k: job[k] for k in ("mode", "run", "warnings", "session_seed")}
     out.update(session_outcome(res, near_miss_m=job["near_miss_m"]))
+    if map_name != DEFAULT_MAP:
+        out.update(city_outcome(res, city.map))
     out["scenario"] = res.scenario
     out["wall_s"] = round(time.perf_counter() - wall0, 3)
     return out
+
+
+def city_outcome(res, city_map, failing: str = FAILING_NAME) -> dict:
+    """The city session's extra facts: did B threaten anyone, the light it entered on, nominal
+    cars' red-light entries, collisions among nominal cars only."""
+    from minicity_experiments.signal_crossing import threat_summary
+
+    threat = threat_summary(res, city_map, res.index(failing))
+    nominal_only = [e for e in res.events if e["kind"] == "collision" and failing not in e["cars"]]
+    return {"threatened": threat["threatened"], "shared_box_s": threat["shared_box_s"],
+            "failing_entry_colour": threat["failing_entry_colour"], "failing_entry_box": threat["failing_entry_box"],
+            "nominal_red_entries": threat["nominal_red_entries"], "nominal_collisions": len(nominal_only),
+            "nominal_cars_flagged": sorted(nm for nm, u in zip(res.names, res.unsafe)
+                                           if not u and nm in res.first_flag_t)}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -179,6 +237,17 @@ def _summarize(sessions: list, seed: int) -> dict:
     leads = [s["lead_time_s"] for s in on if s["lead_time_s"] is not None]
     red = reduction(c_off, c_on)
     ci = bootstrap_reduction_ci(c_off, c_on, seed=seed)
+    city = {}
+    if n and "threatened" in off[0]:
+        k_t = sum(s["threatened"] or s["collision"] for s in off)
+        city = {"city": {
+            "threatened_off": k_t, "threatened_off_ci": list(wilson_interval(k_t, n)),
+            "collisions_off_when_threatened": sum(s["collision"] for s in off if s["threatened"] or s["collision"]),
+            "failing_ran_red_off": sum(s["failing_entry_colour"] == "red" for s in off),
+            "failing_entry_boxes": sorted({s["failing_entry_box"] for s in off if s["failing_entry_box"]}),
+            "nominal_red_entries": [sum(len(s["nominal_red_entries"]) for s in lst) for lst in (off, on)],
+            "nominal_collisions": [sum(s["nominal_collisions"] for s in lst) for lst in (off, on)],
+            "any_nominal_flagged_on": sum(bool(s["nominal_cars_flagged"]) for s in on) / n}}
     return {
         "runs": n,
         "off": side(off),
@@ -193,17 +262,22 @@ def _summarize(sessions: list, seed: int) -> dict:
         "arrival_offset_s_median": (float(np.median([s["arrival_offset_s"] for s in off
                                                      if s["arrival_offset_s"] is not None]))
                                     if any(s["arrival_offset_s"] is not None for s in off) else None),
+        **city,
     }
 
 
 def safety_eval(runs: int, modes=None, detector="lstm", seed: int = 0, workers: int | None = None,
-                duration_s: float = DEFAULT_DURATION_S, near_miss_m: float = DEFAULT_NEAR_MISS_M,
-                detector_params=None, scenario=None, progress: bool = False) -> dict:
+                duration_s: float | None = None, near_miss_m: float = DEFAULT_NEAR_MISS_M,
+                detector_params=None, scenario=None, progress: bool = False, map_name: str = DEFAULT_MAP,
+                cars: int = 2) -> dict:
     """Run ``runs`` paired (warnings off / on) sessions per mode; returns the report dict.
 
     ``detector``: name/path (loaded once per worker) or a picklable Detector object;
     ``detector_params``: overrides of failure_detector.yaml; ``scenario``: a CrossingScenario
-    (default: BatchCity's default crossing).
+    (default: BatchCity's default crossing on the figure-eight, a SignalCrossingScenario on a map
+    with signalized intersections); ``map_name``: the map; ``cars``: cars per session (car A
+    nominal, car B failing, the rest nominal); ``duration_s`` None: 60 s on the figure-eight,
+    90 s elsewhere.
     """
     from failure_injection.modes import FAILURE_MODES, MODES
 
@@ -213,13 +287,24 @@ def safety_eval(runs: int, modes=None, detector="lstm", seed: int = 0, workers: 
             raise ValueError(f"--modes: unknown mode {m!r}; expected a subset of {', '.join(MODES)}")
     if int(runs) < 1:
         raise ValueError(f"--runs must be >= 1, got {runs!r}")
+    from minicity_common.map import load_map
+
+    try:
+        load_map(map_name)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--map: {exc}") from None
+    car_names(int(cars))
+    if map_name == DEFAULT_MAP and int(cars) != 2:
+        raise ValueError(f"--cars: the figure-eight crossing has two cars (car A, car B), got {cars!r}")
+    if duration_s is None:
+        duration_s = DEFAULT_DURATION_S if map_name == DEFAULT_MAP else CITY_DURATION_S
     if not (duration_s > 0):
         raise ValueError(f"--duration must be > 0 s, got {duration_s!r}")
     if isinstance(detector, (str, Path)):
-        _detector(detector)     # a bad name/path fails here, before any worker starts
+        _detector(detector, map_name)     # a bad name/path fails here, before any worker starts
     jobs = [{"mode": m, "run": r, "warnings": w, "session_seed": session_seed(seed, m, r), "detector": detector,
              "duration_s": float(duration_s), "near_miss_m": float(near_miss_m), "detector_params": detector_params,
-             "scenario": scenario}
+             "scenario": scenario, "map": str(map_name), "cars": int(cars)}
             for m in modes for r in range(int(runs)) for w in (False, True)]
     workers = int(workers or os.cpu_count() or 1)
     if workers < 1:
@@ -255,6 +340,7 @@ def safety_eval(runs: int, modes=None, detector="lstm", seed: int = 0, workers: 
     report = {
         "detector": str(detector) if isinstance(detector, (str, Path)) else getattr(detector, "name", repr(detector)),
         "seed": int(seed), "runs_per_mode": int(runs), "modes": modes, "duration_s": float(duration_s),
+        "map": str(map_name), "cars": int(cars),
         "near_miss_m": float(near_miss_m), "target_reduction": TARGET_REDUCTION,
         "per_mode": per_mode, "all": _summarize(pooled, seed),
         "wall_s": round(time.perf_counter() - wall0, 2),
@@ -270,6 +356,8 @@ def _fmt_rate(k, n, ci):
 
 def markdown_table(report: dict) -> str:
     """The safety table: one row per mode and one for all modes pooled."""
+    if report.get("map", DEFAULT_MAP) != DEFAULT_MAP:
+        return _city_markdown_table(report)
     lines = [f"Safety evaluation: detector `{report['detector']}`, {report['runs_per_mode']} paired runs per mode "
              f"(warnings off / on), seed {report['seed']}; collision = car B (failing) touches car A at the box; "
              f"near miss = closer than {report['near_miss_m']} m without contact. Rates with Wilson 95% CI, "
@@ -283,20 +371,60 @@ def markdown_table(report: dict) -> str:
     rows = list(report["per_mode"].items()) + [("all", report["all"])]
     for mode, m in rows:
         n = m["runs"]
-        red = "n/a (no collision off)" if m["reduction"] is None else f"{100 * m['reduction']:.0f}%"
-        if m["reduction_ci"] is not None:
-            red += f" [{100 * m['reduction_ci'][0]:.0f}, {100 * m['reduction_ci'][1]:.0f}]"
-        lead = m["lead_time_s"]["median"]
-        lead = "-" if lead is None else f"{lead:.1f} (n={m['lead_time_s']['n_warned']})"
-        fb = "-" if m["flagged_before_box"] is None else f"{100 * m['flagged_before_box']:.0f}%"
-        fa = "-" if m["nominal_flagged"] is None else f"{100 * m['nominal_flagged']:.0f}%"
+        red, lead, fb, fa = _shared_cells(m)
         stuck = f"{m['off']['time_limit']}/{m['on']['time_limit']}"
         name = f"**{mode}**" if mode == "all" else mode
-        lines.append(f"| {name} | {n} | {_fmt_rate(m['off']['collisions'], n, m['off']['collision_ci'])} | "
-                     f"{_fmt_rate(m['on']['collisions'], n, m['on']['collision_ci'])} | "
-                     f"{_fmt_rate(m['off']['near_misses'], n, m['off']['near_miss_ci'])} | "
-                     f"{_fmt_rate(m['on']['near_misses'], n, m['on']['near_miss_ci'])} | {red} | {lead} | {fb} | {fa} | "
-                     f"{stuck} |")
+        lines.append(f"| {name} | {n} | {_rate_cells(m)} | {red} | {lead} | {fb} | {fa} | {stuck} |")
+    return "\n".join(lines) + "\n"
+
+
+def _rate_cells(m) -> str:
+    """Collisions off | on | near misses off | on, each k/n (rate [Wilson CI])."""
+    n = m["runs"]
+    return " | ".join(_fmt_rate(m[side][key], n, m[side][ci]) for key, ci in
+                      (("collisions", "collision_ci"), ("near_misses", "near_miss_ci")) for side in ("off", "on"))
+
+
+def _shared_cells(m) -> tuple:
+    """(reduction, median lead time, B flagged before box, A falsely flagged) cells of a row."""
+    red = "n/a (no collision off)" if m["reduction"] is None else f"{100 * m['reduction']:.0f}%"
+    if m["reduction_ci"] is not None:
+        red += f" [{100 * m['reduction_ci'][0]:.0f}, {100 * m['reduction_ci'][1]:.0f}]"
+    lead = m["lead_time_s"]["median"]
+    lead = "-" if lead is None else f"{lead:.1f} (n={m['lead_time_s']['n_warned']})"
+    fb = "-" if m["flagged_before_box"] is None else f"{100 * m['flagged_before_box']:.0f}%"
+    fa = "-" if m["nominal_flagged"] is None else f"{100 * m['nominal_flagged']:.0f}%"
+    return red, lead, fb, fa
+
+
+def _city_markdown_table(report: dict) -> str:
+    """The safety table of a city run: the figure-eight's columns plus how often B threatened anyone."""
+    lines = [f"Safety evaluation on map `{report['map']}`: detector `{report['detector']}`, {report['cars']} cars per "
+             f"session, {report['runs_per_mode']} paired runs per mode (warnings off / on), seed {report['seed']}. "
+             "Car A nominal cross traffic on green, car B failing runs its red light on a perpendicular approach, "
+             "car C queued behind A, the others nominal on missions. Collision = car B touches any car near a box; "
+             f"near miss = closer than {report['near_miss_m']} m without contact; B threatened = B inside a box "
+             "together with a nominal car, or a collision (warnings off). Rates with Wilson 95% CI, reduction with "
+             "paired bootstrap 95% CI; lead time = first warning at car A before car B enters the box; falsely "
+             "flagged = car A / any nominal car was flagged (warnings on); nominal red entries / nominal-only "
+             "collisions: off/on.",
+             "",
+             "| mode | runs | B threatened (off) | B ran red (off) | collisions off | collisions on | near misses off | "
+             "near misses on | reduction | median lead time (s) | B flagged before box | A / any nominal falsely flagged | "
+             "nominal red entries | nominal-only collisions | time limit off/on |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = list(report["per_mode"].items()) + [("all", report["all"])]
+    for mode, m in rows:
+        n = m["runs"]
+        c = m["city"]
+        red, lead, fb, fa = _shared_cells(m)
+        name = f"**{mode}**" if mode == "all" else mode
+        lines.append(f"| {name} | {n} | {_fmt_rate(c['threatened_off'], n, c['threatened_off_ci'])} | "
+                     f"{c['failing_ran_red_off']}/{n} | {_rate_cells(m)} | {red} | "
+                     f"{lead} | {fb} | {fa} / {100 * c['any_nominal_flagged_on']:.0f}% | "
+                     f"{c['nominal_red_entries'][0]}/{c['nominal_red_entries'][1]} | "
+                     f"{c['nominal_collisions'][0]}/{c['nominal_collisions'][1]} | "
+                     f"{m['off']['time_limit']}/{m['on']['time_limit']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -310,8 +438,14 @@ def add_arguments(parser):
     parser.add_argument("--detector", default="gru",
                         help="shipped model name or checkpoint/baseline path (default: the shipped lstm)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every session (default 0)")
-    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
-                        help=f"time limit of one session, sim s (default {DEFAULT_DURATION_S:g})")
+    parser.add_argument("--duration", type=float, default=None,
+                        help=f"time limit of one session, sim s (default {DEFAULT_DURATION_S:g} on the figure-eight, "
+                             f"{CITY_DURATION_S:g} on a city)")
+    parser.add_argument("--map", default=DEFAULT_MAP,
+                        help=f"map name (default {DEFAULT_MAP}: the two-car figure-eight crossing; a map with "
+                             "signalized intersections, e.g. city: the red-light scenario with --cars cars)")
+    parser.add_argument("--cars", type=int, default=2,
+                        help="cars per session (default 2; the figure-eight takes exactly 2)")
     parser.add_argument("--near-miss-m", type=float, default=DEFAULT_NEAR_MISS_M,
                         help=f"near-miss footprint distance, m (default {DEFAULT_NEAR_MISS_M})")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
@@ -323,7 +457,7 @@ def add_arguments(parser):
 def run(args) -> int:
     try:
         report = safety_eval(args.runs, args.modes, args.detector, args.seed, args.workers, args.duration,
-                             args.near_miss_m, progress=not args.no_progress)
+                             args.near_miss_m, progress=not args.no_progress, map_name=args.map, cars=args.cars)
     except (ValueError, OSError) as exc:
         print(f"minicity safety-eval: {exc}", file=sys.stderr)
         return 2
