@@ -6,6 +6,13 @@ paper) against the cars' ground-truth failure status, leaving out estimates whos
 within ``margin_m`` of the intersection box (the paper excludes detections immediately before and
 after the intersection) and those within ``collision_exclusion_s`` of a car-car collision
 (where a person would take over).
+
+In a city each intersection computer estimates the cars within its watch radius, on its own
+topic. A method given several topics is merged per (car, scoring second): the largest probability
+of the intersections that estimated the car then (the car counts as flagged when any computer
+watching it flags it, as the warnings do). With ``watch_radius_m``, only estimates of a car then
+within that distance of some box are scored (the others: "not watched"), so a detector that
+watched every car everywhere is scored on the same ground as the intersection computers.
 """
 import math
 from dataclasses import dataclass, field
@@ -44,8 +51,10 @@ def _stamp(msg) -> float:
 
 
 def score_session(bag, city_map, estimate_topics: dict, L: int = 20, window_rate_hz: float = 2.0,
-                  rate_hz: float = 1.0, margin_m: float = 0.3, collision_exclusion_s: float = 5.0) -> Session:
-    """``estimate_topics``: method label -> FailureEstimate topic in the bag."""
+                  rate_hz: float = 1.0, margin_m: float = 0.3, collision_exclusion_s: float = 5.0,
+                  watch_radius_m: float | None = None) -> Session:
+    """``estimate_topics``: method label -> FailureEstimate topic in the bag, or a list of topics
+    (one per intersection computer) merged by the largest probability per (car, second)."""
     from minicity_sim.trajectory_metrics import intersection_passages
 
     contents = read_bag(bag, pose_topics=lambda topic: topic.startswith("/vrpn_client_node/")
@@ -70,28 +79,37 @@ def score_session(bag, city_map, estimate_topics: dict, L: int = 20, window_rate
                 session.warnings.append((_stamp(msg), msg.recipient, bool(msg.active)))
     span = (L - 1) / window_rate_hz
     near_cache = {vid: city_map.near_intersection_many(s.poses[:, :2], margin_m) for vid, s in mocap.items()}
-    for label, topic in estimate_topics.items():
-        scored = []
-        if topic in contents.topics:
+    for label, topics in estimate_topics.items():
+        merged = {}                              # (vehicle, scoring tick) -> (t, probability, threshold)
+        for topic in [topics] if isinstance(topics, str) else list(topics):
+            if topic not in contents.topics:
+                continue
             for _, msg in read_messages(bag, topic):
                 t = _stamp(msg)
                 if abs(t * rate_hz - round(t * rate_hz)) > 1e-3:
                     continue                     # keep the estimates on the scoring grid
-                vid = msg.vehicle_id
-                if vid not in labels or labels[vid].mode_at(t) < 0:
-                    continue                     # no ground truth for this vehicle at t
-                mode = MODES[int(labels[vid].mode_at(t))]
-                why = ""
-                s = mocap.get(vid)
-                if s is not None:
-                    sel = (s.t >= t - span - 1e-6) & (s.t <= t + 1e-6)
-                    if np.any(near_cache[vid][sel]):
-                        why = "near intersection"
-                if not why and any(abs(t - tc) <= collision_exclusion_s and vid in (a, b)
-                                   for tc, a, b in session.collisions):
-                    why = "collision"
-                scored.append(ScoredEstimate(t, vid, mode, float(msg.probability),
-                                             bool(msg.probability >= msg.threshold), why))
+                key = (msg.vehicle_id, int(round(t * rate_hz)))
+                if key not in merged or msg.probability > merged[key][1]:
+                    merged[key] = (t, float(msg.probability), float(msg.threshold))
+        scored = []
+        for (vid, _), (t, probability, threshold) in sorted(merged.items(), key=lambda kv: (kv[1][0], kv[0][0])):
+            if vid not in labels or labels[vid].mode_at(t) < 0:
+                continue                         # no ground truth for this vehicle at t
+            mode = MODES[int(labels[vid].mode_at(t))]
+            why = ""
+            s = mocap.get(vid)
+            if s is not None:
+                sel = (s.t >= t - span - 1e-6) & (s.t <= t + 1e-6)
+                if np.any(near_cache[vid][sel]):
+                    why = "near intersection"
+                elif watch_radius_m is not None and len(s.t):
+                    k = min(int(np.searchsorted(s.t, t)), len(s.t) - 1)
+                    if not city_map.near_intersection_many(s.poses[k:k + 1, :2], watch_radius_m)[0]:
+                        why = "not watched"
+            if not why and any(abs(t - tc) <= collision_exclusion_s and vid in (a, b)
+                               for tc, a, b in session.collisions):
+                why = "collision"
+            scored.append(ScoredEstimate(t, vid, mode, probability, bool(probability >= threshold), why))
         session.estimates[label] = scored
     return session
 

@@ -219,8 +219,10 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
     ``intersection``: None, or a dict of sil_intersections.launch args (model, checkpoint, threshold;
     vehicles defaults to the session's cars) for the intersection computers, one per intersection of the map.
     The simulator ends the session after ``duration_s`` sim seconds; returns the recorded bag paths.
-    ``extra_detectors``: [(label, model)] further failure_detector nodes evaluated side by side
-    (no warnings; estimates on /intersection/<label>/failure_estimates).
+    ``extra_detectors``: [(label, model)] or [(label, model, {param: value})] further failure_detector
+    nodes evaluated side by side (no warnings; estimates on /intersection/<label>/failure_estimates;
+    at the map's first intersection unless the dict sets other private parameters, e.g.
+    ``{"watch_radius_m": 0}``: every car everywhere).
     ``progress``: optional callable(session) called about once per wall second while it runs.
     """
     bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
@@ -240,11 +242,12 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
             ids = ",".join(load_map(map_name).intersections)
             args = {"vehicles": "[" + ",".join(n for n, _ in cars) + "]", **intersection}
             session.launch("launch/sil_intersections.launch", ids=ids, map=map_name, **args)
-        for label, model in extra_detectors:
+        for label, model, *extra in extra_detectors:
             from minicity_common.map import load_map
+            private = {"intersection_id": next(iter(load_map(map_name).intersections)), **(extra[0] if extra else {})}
             session.rosrun("intersection_manager", "failure_detector", f"__name:=failure_detector_{label}",
                            f"_model:={model}", f"_map_name:={map_name}", "_send_warnings:=false",
-                           f"_intersection_id:={next(iter(load_map(map_name).intersections))}",
+                           *(f"_{k}:={v}" for k, v in private.items()),
                            "_vehicles:=[" + ",".join(n for n, _ in cars) + "]",
                            f"_estimates_topic:=/intersection/{label}/failure_estimates")
         for name, _ in cars:
