@@ -31,7 +31,7 @@ def test_a_car_running_a_red_light_is_counted_and_a_nominal_one_stops():
     city = load_map("city")
     north = city.intersections["I1"].approach_of_arm("north").lane_id   # red from 0 to 21 s (phase 2 of 4)
     west = city.intersections["I1"].approach_of_arm("west").lane_id     # red from 0 to 42 s
-    config = CityEvalConfig(map_name="city", cars=2, minutes=0.25, seed=1, modes=("speeding", "nominal"))
+    config = CityEvalConfig(map_name="city", cars=2, minutes=0.25, seed=1, modes=("speeding", "nominal"), stuck_s=5.0)
     bc = build_city(config, city, spawns=[(north, city.lanes[north].length - 2.0),
                                           (west, city.lanes[west].length - 2.0)])
     assert bc.controllers["I1"].signal.state(0.0)[north].colour == "red"
@@ -42,6 +42,9 @@ def test_a_car_running_a_red_light_is_counted_and_a_nominal_one_stops():
     assert result["overall"]["red_light_violations_nominal"] == 0
     assert result["checks"]["no_red_light_violation"]               # only nominal cars count for the verdict
     assert result["per_car"]["car2"]["time_share_by_stop_reason"].get("red_light", 0) > 0.5
+    # standing at the red for longer than stuck_s (5 s here) is reported, with what held the car
+    assert [(s["car"], s["reason"]) for s in result["stuck"]] == [("car2", "red_light")]
+    assert not result["checks"]["no_deadlock"] and result["overall"]["deadlocks"] == 0   # car1 kept moving
 
 
 @pytest.mark.parametrize("argv, named", [
