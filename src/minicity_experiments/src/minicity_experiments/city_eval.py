@@ -358,6 +358,9 @@ def summarize(bc, monitor, res, config, run_wall_s, setup_s, lateral_offsets) ->
         "road_departures_nominal": sum(c["road_departures"] for c in nom),
         "lateral_offset_p99_m_max": round(max(p99), 4) if p99 else None,
         "lateral_offset_p99_m_median": round(float(np.median(p99)), 4) if p99 else None,
+        "detector_estimates": len(res.estimates),
+        "cars_flagged_unsafe": sorted({e["vehicle"] for e in res.estimates if e["flagged"]}),
+        "warnings_delivered": sum(w["active"] for w in res.warnings),
         "sim_s": round(res.duration_s, 3),
         "wall_s": round(run_wall_s, 1),
         "setup_wall_s": round(setup_s, 1),
@@ -411,6 +414,10 @@ def markdown(result: dict) -> str:
              f"{o['red_light_violations_nominal']}, yellow {o['yellow_violations_nominal']}; road departures "
              f"{o['road_departures_nominal']}; lateral p99 max {100 * (o['lateral_offset_p99_m_max'] or 0):.1f} cm.",
              ""]
+    if result["detector"]:
+        lines += [f"Intersection computers' detector `{result['detector']}`: {o['detector_estimates']} estimates, "
+                  f"cars flagged unsafe: {', '.join(o['cars_flagged_unsafe']) or 'none'}, "
+                  f"{o['warnings_delivered']} active warnings delivered.", ""]
     regions = result["regions"]
     lines.append("| car | mode | destinations | " + " | ".join(regions) + " | distance m | mean speed m/s | "
                  "p50 cm | p99 cm | departures | longest stop s |")
