@@ -36,10 +36,10 @@ def bench():
         from ackermann_msgs.msg import AckermannDriveStamped
         from rosgraph_msgs.msg import Log
 
-        car = session.launch("launch/car.launch", car="car1", failure="nominal", seed=0)
-        intersection = session.launch("launch/intersection.launch", vehicles="[car1]")
+        car = session.launch("launch/car.launch", car="car1", failure="nominal", seed=0, map="minicity")
+        intersection = session.launch("launch/intersection.launch", intersection_id="I0", map="minicity", vehicles="[car1]")
         session.wait_for_topic("/car1/autonomy/cmd_raw", timeout=90)
-        session.launch("launch/sil.launch", cars="[car1]", camera="false", seed=0)
+        session.launch("launch/sil.launch", cars="[car1]", camera="false", seed=0, map="minicity")
         session.wait_for_topic("/intersection/I0/detector_status", timeout=90)
         rospy.init_node("bench_fail_safe", anonymous=True, disable_signals=True)
         cmds, logs = [], []

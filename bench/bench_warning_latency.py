@@ -27,7 +27,8 @@ def bench():
     det.save(tmp / "speed.json")
     session = RosSession()
     try:
-        session.launch("launch/intersection.launch", checkpoint=str(tmp / "speed.json"), vehicles="[fast,waiting]")
+        session.launch("launch/intersection.launch", intersection_id="I0", map="minicity",
+                       checkpoint=str(tmp / "speed.json"), vehicles="[fast,waiting]")
         session.wait_for_topic("/intersection/I0/signal_state", timeout=60)
         os.environ.update(ROS_MASTER_URI=session.uri, ROS_HOME=str(session.tmp))
         import rospy

@@ -12,7 +12,8 @@
   <arg name="allow_failure_injection" default="false" doc="sim:=false only: allow failure_status changes and set_failure_mode (shipped profiles by name) on a real car; ROS 1 has no authentication"/>
   <arg name="inject" value="$(eval arg('sim') or arg('allow_failure_injection'))"/>
   <arg name="seed" default="0" doc="seed of the run's drawn parameters, routes and noise"/>
-  <arg name="map" default="minicity"/>
+  <arg name="map" default="city" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
+  <arg name="route_mode" default="mission" doc="mission: seeded destinations, shortest routes (minicity_autonomy.missions) | scripted: cycle planner.yaml route_turns | random"/>
   <arg name="joystick" default="false" doc="start joy_teleop (a person drives through the mux's teleop input)"/>
   <arg name="joy_device" default="" doc="joystick for joy_reader: a path (/dev/input/js0, /dev/input/by-id/...-joystick or ...-event-joystick) or its name (e.g. 'Logitech Gamepad F710'); empty: use an external joy node"/>
   <arg name="mocap_topic" default="/vrpn_client_node/$(arg car)/pose"/>
@@ -52,6 +53,7 @@
       <param name="synthetic_manual_driver" value="$(arg sim)"/>
       <param name="allow_failure_injection" value="$(arg inject)"/>
       <param name="planner/perception_timeout" value="$(arg perception_timeout)"/>
+      <param name="planner/route_mode" value="$(arg route_mode)"/>
       <remap from="localization" to="$(arg mocap_topic)"/>
     </node>
 

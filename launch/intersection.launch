@@ -14,8 +14,8 @@
   <arg name="checkpoint" default="" doc="a checkpoint/baseline file instead of a shipped model"/>
   <arg name="threshold" default="0.5" doc="detection threshold Z_bar"/>
   <arg name="rate" default="2.0" doc="Hz, pose sampling rate of the windows (must match the model)"/>
-  <arg name="intersection_id" default="I0" doc="intersection of the map this computer serves (its namespace /intersection/ID/)"/>
-  <arg name="map" default="minicity"/>
+  <arg name="intersection_id" doc="REQUIRED: intersection of the map this computer serves (its namespace /intersection/ID/), e.g. I1 on the city, I0 on the figure-eight"/>
+  <arg name="map" default="city"/>
   <arg name="vehicles" doc="REQUIRED: yaml list of the session's vehicle ids, watched by the detector and allowed to reserve, e.g. [car1,car2]"/>
   <arg name="watch_radius" default="5.0" doc="m, the detector watches cars within this distance of the box (0: everywhere)"/>
   <arg name="respawn_delay" default="1.0" doc="s before a crashed node is restarted"/>

@@ -8,7 +8,8 @@
   <arg name="model" default="gru"/>
   <arg name="checkpoint" default=""/>
   <arg name="threshold" default="0.5"/>
-  <arg name="map" default="minicity" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
+  <arg name="map" default="city" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
+  <arg name="route_mode" default="mission" doc="the cars' route mode (car.launch): mission | scripted | random"/>
   <arg name="use_sim_time" default="false"/>
   <arg name="real_time_factor" default="1.0"/>
   <arg name="clock_rate" default="100" doc="Hz of /clock on sim time"/>
@@ -41,6 +42,7 @@
     <arg name="seed" value="$(arg seed)"/>
     <arg name="map" value="$(arg map)"/>
     <arg name="camera_intrinsics" value="$(arg camera_intrinsics)"/>
+    <arg name="route_mode" value="$(arg route_mode)"/>
   </include>
   <include if="$(eval intersections != '')" file="$(dirname)/sil_intersections.launch">
     <arg name="ids" value="$(arg intersections)"/>

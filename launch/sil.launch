@@ -3,7 +3,7 @@
      what the hardware does. Include it, then one car.launch per car. -->
 <launch>
   <arg name="cars" default="2" doc="number of cars (named car1..carN) or a yaml list of names, e.g. [car1,car7]"/>
-  <arg name="map" default="minicity" doc="map name (minicity_sim/config/maps/NAME.yaml) or a yaml path"/>
+  <arg name="map" default="city" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
   <arg name="use_sim_time" default="false" doc="true: the simulator drives /clock"/>
   <arg name="real_time_factor" default="1.0" doc="sim s per wall s on sim time (0: as fast as possible)"/>
   <arg name="seed" default="0"/>

@@ -7,7 +7,8 @@
   <arg name="modes" default="" doc="comma list of N failure modes, or empty: all nominal"/>
   <arg name="first" default="1" doc="index of the car this level starts"/>
   <arg name="seed" default="0" doc="session seed: car k gets seed*100 + k - 1"/>
-  <arg name="map" default="minicity"/>
+  <arg name="map" default="city"/>
+  <arg name="route_mode" default="mission" doc="car.launch route_mode"/>
   <arg name="camera_intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="the SIL camera's calibration, for the lane detectors"/>
   <arg name="all_nominal" value="$(eval str(arg('modes')).strip() == '')"/>
   <!-- a modes list of the wrong length stops roslaunch, naming this undefined arg -->
@@ -19,6 +20,7 @@
     <arg name="seed" value="$(eval int(arg('seed')) * 100 + int(arg('first')) - 1)"/>
     <arg name="map" value="$(arg map)"/>
     <arg name="sim_camera_intrinsics" value="$(arg camera_intrinsics)"/>
+    <arg name="route_mode" value="$(arg route_mode)"/>
   </include>
   <include if="$(eval int(arg('first')) &lt; int(arg('cars')))" file="$(dirname)/sil_cars.launch">
     <arg name="cars" value="$(arg cars)"/>
@@ -27,5 +29,6 @@
     <arg name="seed" value="$(arg seed)"/>
     <arg name="map" value="$(arg map)"/>
     <arg name="camera_intrinsics" value="$(arg camera_intrinsics)"/>
+    <arg name="route_mode" value="$(arg route_mode)"/>
   </include>
 </launch>

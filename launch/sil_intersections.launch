@@ -4,7 +4,7 @@
      every intersection of its map. -->
 <launch>
   <arg name="ids" doc="comma list of intersection ids, e.g. I1,I2,I3"/>
-  <arg name="map" default="minicity"/>
+  <arg name="map" default="city"/>
   <arg name="vehicles" doc="yaml list of the session's vehicle ids, e.g. [car1,car2]"/>
   <arg name="model" default="gru"/>
   <arg name="checkpoint" default=""/>

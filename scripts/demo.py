@@ -1,8 +1,10 @@
 """`make demo`: the MiniCity FailureNet stack end to end in SIL.
 
-A nominal car1 and a failing car2 drive the SIL city through the real nodes (camera, lane
-detection, planner, controller, noisy driver, mux); the intersection computer runs the shipped
-FailureNet on their mocap poses, manages reservations and warns cars approaching the intersection.
+A nominal car1 and a failing car2 drive the SIL city (default: the city map, three signalized
+intersections and a roundabout) on seeded missions through the real nodes (camera, lane detection,
+planner, controller, noisy driver, mux); one intersection computer per intersection runs the
+shipped FailureNet on their mocap poses, runs its light (or reservations) and warns cars
+approaching it.
 A one-line live status shows who is flagged and which warnings went out; at the end a short
 report (accuracy at 1 Hz outside the intersection, warnings, collisions) and plots are written to
 a folder whose path is printed.
@@ -20,8 +22,9 @@ from minicity_experiments.ros_session import run_sil_session
 class LiveStatus:
     """Subscribes (in this process) to the session's estimates, warnings and clock."""
 
-    def __init__(self):
+    def __init__(self, intersections):
         self.started = False
+        self.intersections = list(intersections)
 
     def __call__(self, session):
         if not self.started:
@@ -33,8 +36,9 @@ class LiveStatus:
             rospy.init_node("demo_status", anonymous=True, disable_signals=True)
             self.rospy, self.t, self.p, self.warnings = rospy, 0.0, {}, 0
             rospy.Subscriber("/clock", Clock, lambda m: setattr(self, "t", m.clock.to_sec()), queue_size=1)
-            rospy.Subscriber("/intersection/I0/failure_estimates", FailureEstimate,
-                             lambda m: self.p.__setitem__(m.vehicle_id, (m.probability, m.unsafe)), queue_size=20)
+            for iid in self.intersections:   # a car near two boxes: the latest estimate shows
+                rospy.Subscriber(f"/intersection/{iid}/failure_estimates", FailureEstimate,
+                                 lambda m: self.p.__setitem__(m.vehicle_id, (m.probability, m.unsafe)), queue_size=20)
             for car in ("car1", "car2"):
                 rospy.Subscriber(f"/{car}/intersection_warning", IntersectionWarning, self._on_warning, queue_size=5)
             self.started = True
@@ -52,6 +56,7 @@ def main() -> int:
     parser.add_argument("--failure", default=os.environ.get("DEMO_FAILURE", "periodic"), help="car2's failure mode")
     parser.add_argument("--seconds", type=float, default=float(os.environ.get("DEMO_SECONDS", 60)))
     parser.add_argument("--model", default=os.environ.get("DEMO_MODEL", "gru"))
+    parser.add_argument("--map", default=os.environ.get("DEMO_MAP", "city"), help="map name or yaml path (figure-eight: minicity)")
     parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
     args = parser.parse_args()
     from intersection_manager.checkpoint import load_detector
@@ -62,19 +67,22 @@ def main() -> int:
 
     try:
         detector = load_detector(args.model)
+        city = load_map(args.map)
     except (OSError, ValueError) as exc:
-        print(f"[demo] cannot load model {args.model!r}: {exc}", file=sys.stderr)
+        print(f"[demo] {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or tempfile.mkdtemp(prefix="minicity-demo-"))
     out.mkdir(parents=True, exist_ok=True)
-    print(f"[demo] SIL MiniCity: car1 nominal, car2 {args.failure}; intersection running {detector.name}; "
+    print(f"[demo] SIL MiniCity ({city.name}): car1 nominal, car2 {args.failure}; {len(city.intersections)} "
+          f"intersection computer(s) running {detector.name}; "
           f"{args.seconds:g} s of driving")
     t0 = time.time()
     bags = run_sil_session([("car1", "nominal"), ("car2", args.failure)], args.seconds, out / "demo", rtf=1.0,
-                           intersection={"model": args.model, "vehicles": "[car1,car2]"}, progress=LiveStatus())
+                           map_name=args.map, intersection={"model": args.model, "vehicles": "[car1,car2]"},
+                           progress=LiveStatus(city.intersections))
     print()
-    city = load_map("minicity")
-    session = score_session(bags[0], city, {"main": "/intersection/I0/failure_estimates"})
+    session = score_session(bags[0], city, {"main": [f"/intersection/{iid}/failure_estimates"
+                                                     for iid in city.intersections]})
     acc = deployment_accuracy([session], "main")
     warned = sorted({w[1] for w in session.warnings if w[2]})
     timeline = plot_timeline(session, "main", out / "timeline.png", f"{detector.name}: car1 nominal, car2 {args.failure}")

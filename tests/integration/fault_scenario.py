@@ -70,7 +70,8 @@ def run(session, args):
     from minicity_msgs.srv import RequestReservation
 
     city = load_map("minicity")
-    launch = session.launch("launch/intersection.launch", checkpoint=args.detector, vehicles="[nominal,failing]")
+    launch = session.launch("launch/intersection.launch", intersection_id="I0", map="minicity", checkpoint=args.detector,
+                            vehicles="[nominal,failing]")
     session.wait_for_topic("/intersection/I0/detector_status", timeout=60)
     session.wait_for_topic("/intersection/I0/signal_state", timeout=60)
     rospy.init_node("fault_scenario", anonymous=True, disable_signals=True)

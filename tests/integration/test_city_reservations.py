@@ -17,7 +17,8 @@ CARS = [("car1", "nominal"), ("car2", "nominal"), ("car3", "nominal")]
 
 
 def test_three_nominal_cars_cross_with_reservations(tmp_path):
-    bags = run_sil_session(CARS, 75.0, tmp_path / "city", rtf=1.0, seed=4,
+    bags = run_sil_session(CARS, 75.0, tmp_path / "city", rtf=1.0, seed=4, map_name="minicity",
+                           route_mode="scripted",
                            intersection={"model": "gru", "vehicles": "[car1,car2,car3]"})
     result = evaluate_bag(bags[0], load_map("minicity"), [n for n, _ in CARS])
     assert result["collisions"] == [], result["collisions"]

@@ -36,7 +36,9 @@ def city():
 
 @pytest.fixture(scope="module")
 def live_bag(tmp_path_factory):
-    bags = run_sil_session([("car1", "nominal")], RUN_S, tmp_path_factory.mktemp("live") / "one", rtf=1.0, seed=SEED)
+    # the figure-eight and the scripted turns `minicity generate` drives, so both runs are the same profile
+    bags = run_sil_session([("car1", "nominal")], RUN_S, tmp_path_factory.mktemp("live") / "one", rtf=1.0, seed=SEED,
+                           map_name="minicity", route_mode="scripted")
     assert len(bags) == 1, bags
     return bags[0]
 

@@ -24,7 +24,8 @@ def streamed(ros, rospy_node, speed_detector):
     """14 s of 100 Hz poses stamped with the clock: 'fast' (0.5 m/s, flagged by a 0.4 m/s speed
     threshold) has a 0.5 s NaN burst at 11 s; 'future' gets one pose stamped +3600 s at 2 s;
     'skewed' gets all-zero quaternions and a wrong frame; 'intruder' is not in the list."""
-    proc = ros.launch("launch/intersection.launch", checkpoint=str(speed_detector), vehicles="[" + ",".join(CARS) + "]")
+    proc = ros.launch("launch/intersection.launch", intersection_id="I0", map="minicity", checkpoint=str(speed_detector),
+                      vehicles="[" + ",".join(CARS) + "]")
     ros.wait_for_topic("/intersection/I0/detector_status", timeout=60)
     pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=100)
             for v in CARS + ("intruder",)}
@@ -96,7 +97,10 @@ def test_a_nan_burst_neither_resets_the_window_nor_unflags(streamed):
     assert 45 <= dropped["fast"]["non_finite"] <= 50
 
 
-def test_intersection_launch_without_vehicles_refuses_to_start(ros):
-    out = ros.run(["roslaunch", str(ROOT / "launch" / "intersection.launch")], timeout=60)
+def test_intersection_launch_without_vehicles_or_intersection_id_refuses_to_start(ros):
+    out = ros.run(["roslaunch", str(ROOT / "launch" / "intersection.launch"), "intersection_id:=I1"], timeout=60)
     assert out.returncode != 0
     assert "vehicles" in out.stdout + out.stderr
+    out = ros.run(["roslaunch", str(ROOT / "launch" / "intersection.launch"), "vehicles:=[car1]"], timeout=60)
+    assert out.returncode != 0
+    assert "intersection_id" in out.stdout + out.stderr

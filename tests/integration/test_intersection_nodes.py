@@ -19,7 +19,8 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture(scope="module")
 def intersection(ros, rospy_node, speed_detector):
-    proc = ros.launch("launch/intersection.launch", checkpoint=str(speed_detector), vehicles="[fast,waiting,far]")
+    proc = ros.launch("launch/intersection.launch", intersection_id="I0", map="minicity", checkpoint=str(speed_detector),
+                      vehicles="[fast,waiting,far]")
     ros.wait_for_topic("/intersection/I0/signal_state", timeout=60)
     rospy.wait_for_service("/intersection/I0/request_reservation", timeout=30)
     yield ros

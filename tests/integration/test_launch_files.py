@@ -11,15 +11,18 @@ EXPECTED = {
     "sil.launch": {"/minicity_sim", "/camera_sim"},
     "car.launch": {"/car1/failure_manager", "/car1/lane_detector", "/car1/autonomy", "/car1/noisy_driver",
                    "/car1/command_mux"},
-    "intersection.launch": {"/intersection/I0/failure_detector", "/intersection/I0/reservation_manager"},   # with vehicles:=[car1] (required)
+    # with the required intersection_id:=I1 vehicles:=[car1]
+    "intersection.launch": {"/intersection/I1/failure_detector", "/intersection/I1/reservation_manager"},
     "record.launch": {"/recorder"},
-    "minicity_sil.launch": {"/minicity_sim", "/car1/autonomy", "/car2/command_mux", "/intersection/I0/failure_detector"},
+    # the default map is the city: one intersection computer per intersection
+    "minicity_sil.launch": {"/minicity_sim", "/car1/autonomy", "/car2/command_mux", "/intersection/I1/failure_detector",
+                            "/intersection/I2/reservation_manager", "/intersection/I3/failure_detector"},
 }
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_launch_file_parses_and_names_its_nodes(name):
-    args = ["vehicles:=[car1]"] if name == "intersection.launch" else []
+    args = ["intersection_id:=I1", "vehicles:=[car1]"] if name == "intersection.launch" else []
     out = subprocess.run(["roslaunch", "--nodes", str(ROOT / "launch" / name), *args], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert EXPECTED[name] <= set(out.stdout.split())

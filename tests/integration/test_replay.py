@@ -55,7 +55,8 @@ def offline_estimates(bag, detector) -> dict:
 @pytest.fixture(scope="module")
 def recorded_session(tmp_path_factory):
     """A short closed-loop SIL session (real nodes on sim time) recorded with the real rosbag record."""
-    bags = run_sil_session(CARS, SESSION_S, tmp_path_factory.mktemp("replay") / "session", rtf=2.0, seed=3,
+    bags = run_sil_session(CARS, SESSION_S, tmp_path_factory.mktemp("replay") / "session", rtf=2.0, seed=3, map_name="minicity",
+                           route_mode="scripted",
                            camera=False, intersection={"model": MODEL, "vehicles": "[car1,car2]"})
     assert len(bags) == 1, bags
     return bags[0]

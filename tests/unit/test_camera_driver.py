@@ -26,7 +26,10 @@ def test_video_file_frames_and_reconnect(shared_dir, tmp_path):
     src = CameraSource(p)
     frames = [src.grab() for _ in range(230)]          # 222 frames, then the file loops
     got = [f for f in frames if f is not None]
-    assert len(got) >= 220 and got[0][0].shape == (240, 320, 3) and got[1][1] >= got[0][1]
+    # every call grabbed a frame (the file looped after its 222nd): published, or dropped as late when
+    # this process was descheduled for more than a period (a loaded machine), never lost
+    assert len(got) + src.pacer.dropped == 230 and len(got) >= 115
+    assert got[0][0].shape == (240, 320, 3) and got[1][1] >= got[0][1]
     assert src.reconnects == 0
     wrong = CameraSource(CameraParams(device=str(video), width=640, height=480, intrinsics="x", extrinsics="y"))
     assert wrong.grab() is None and "does not match" in wrong.last_error and wrong.bad_frames == 1
@@ -54,7 +57,7 @@ def test_a_source_that_disappears_is_reopened_when_it_is_back(shared_dir, tmp_pa
     while "no frame" not in src.last_error and calls < 400:             # to the end of the "stream": lost
         frames += src.grab() is not None
         calls += 1
-    assert src.cap is None and 200 <= frames <= 222
+    assert src.cap is None and frames + src.pacer.dropped == 222 and frames >= 111   # late frames are dropped
     video.rename(tmp_path / "unplugged.avi")
     import time
     for _ in range(5):

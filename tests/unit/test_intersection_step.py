@@ -35,7 +35,8 @@ CITY = load_map("minicity")
 
 def make_step(vehicles=("a", "b"), city_map=CITY, **overrides):
     # the stub's "unsafe" cars drive at y > 50 m, far from the box: no watch radius unless a test sets one
-    params = load_detector_params(**{"absent_hold_ticks": 20, "watch_radius_m": 0.0, **overrides})
+    params = load_detector_params(**{"absent_hold_ticks": 20, "watch_radius_m": 0.0, "intersection_id": "I0",
+                                     "map_name": "minicity", **overrides})
     return DetectorStep.from_params(StubDetector(), params, vehicles, city_map)
 
 
@@ -123,7 +124,7 @@ def test_node_parameters_documented_in_the_yaml_and_refused_when_unknown(tmp_pat
     with pytest.raises(ParameterError, match=r"/failure_detector/: unknown key.*discover"):
         params_from_dict(FailureDetectorNodeParams, {"vehicles": ["car1"], "discover": True}, "/failure_detector/")
     res = load_params_yaml(ReservationNodeParams, RESERVATION_CONFIG)
-    assert (res.intersection_id, res.signal_rate, res.map) == ("I0", 2.0, "minicity")
+    assert (res.intersection_id, res.signal_rate, res.map) == ("I1", 2.0, "city")    # the city's 4-way
     bad = tmp_path / "rm.yaml"
     bad.write_text("signal_rate: 0\n")
     with pytest.raises(ValueError, match=r"rm.yaml.*signal_rate"):

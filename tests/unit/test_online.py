@@ -154,7 +154,7 @@ def test_params_yaml_defaults_and_errors(tmp_path):
 
     p = load_detector_params()
     assert isinstance(p, OnlineDetectorParams)
-    assert (p.L, p.rate_hz, p.threshold, p.intersection_id) == (20, 2.0, 0.5, "I0")
+    assert (p.L, p.rate_hz, p.threshold, p.intersection_id, p.map_name) == (20, 2.0, 0.5, "I1", "city")
     assert (p.bridge_gap_s, p.frame_id) == (1.0, "world")
     bad = tmp_path / "fd.yaml"
     bad.write_text("threshold: 1.5\n")

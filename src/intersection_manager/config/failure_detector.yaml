@@ -65,13 +65,13 @@ standing_clear_ticks: 20
 # 0 = every pose, wherever the car is.
 watch_radius_m: 5.0
 # Intersection of the map this detector serves: its box (watch radius, threat distance, near box)
-# and its entrance zones (who gets warnings); null = any. Default I0. intersection.launch sets it,
+# and its entrance zones (who gets warnings); null = any. Default I1. intersection.launch sets it,
 # and the node refuses an id that is not an intersection of map_name.
-intersection_id: I0
+intersection_id: I1
 # Map name given to minicity_common.map.load_map: the map this intersection computer runs on; a
 # lane-frame network computes its features on it (the checkpoint's recorded map_name is only
-# information). Default minicity.
-map_name: minicity
+# information). Default city.
+map_name: city
 
 # ---- node only (nodes/failure_detector) ----------------------------------------------------------
 # Vehicle ids to watch: required and non-empty (intersection.launch passes the session's cars);

@@ -37,11 +37,11 @@ known_vehicles: []
 # The node runs the controller the map's `control` of its intersection selects: the reservations
 # above (control reservation) or the fixed-time light of the map's signal_plan (control signal;
 # the plan inline in the map or in the per-intersection yaml the map names).
-# Map name given to minicity_common.map.load_map. Default minicity.
-map: minicity
+# Map name given to minicity_common.map.load_map. Default city (the figure-eight: minicity).
+map: city
 # Intersection of the map this node serves (refused, naming this parameter and the map, if the map
-# has no such intersection). Default I0.
-intersection_id: I0
+# has no such intersection). Default I1 (the city's 4-way; the figure-eight's is I0).
+intersection_id: I1
 # Rate of /intersection/<id>/signal_state (latched; the light or the reservation display, and this
 # node's part of the intersection heartbeat) [Hz]. Default 2.0.
 signal_rate: 2.0

@@ -1,7 +1,7 @@
 # Planner + controller node (nodes/autonomy, minicity_autonomy.car_step.AutonomyParams). planner.yaml,
 # controller.yaml and limits.yaml are loaded under ~planner, ~controller and ~limits.
 rate: 20.0                 # Hz, planning and control rate (default 20; the batch SIL uses the same period)
-map: minicity              # HD map name or yaml path (default minicity)
+map: city                  # HD map name or yaml path (default city; the figure-eight: minicity)
 seed: 0                    # -, rng seed of routes, all-way-stop dwell jitter and the synthetic reckless driver (default 0; car.launch sets $(arg seed))
 localization:
   body_offset_x: 0.165     # m, mocap rigid-body origin ahead of base_link (rear axle) (default 0.165)

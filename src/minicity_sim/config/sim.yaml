@@ -1,7 +1,7 @@
 # SIL world node (nodes/sim, minicity_sim.node_params.SimNodeParams). Vehicle and mocap parameters are
 # in vehicle.yaml and mocap.yaml (loaded under ~vehicle and ~mocap). Unknown keys stop the node.
 cars: 2                  # number of cars (car1..carN) or a list of names (default 2; sil.launch arg cars)
-map: minicity            # map name (minicity_common/config/maps/NAME.yaml) or a yaml path (default minicity)
+map: city                # map name (minicity_common/config/maps/NAME.yaml) or a yaml path (default city)
 seed: 0                  # rng seed of spawn placement and mocap noise (default 0)
 spawn: []                # optional [lane_id, s in m] per car; [] = seeded spread over the map's lanes (default [])
 dt: 0.01                 # s, world step (default 0.01 = 100 Hz; a multiple of vehicle integration_dt)

@@ -94,8 +94,8 @@ DETECTOR_NODE_KEYS = _node_only_keys(FailureDetectorNodeParams, OnlineDetectorPa
 class ReservationNodeParams(ReservationParams):
     """Everything ``nodes/reservation_manager`` reads (config/reservation_manager.yaml)."""
 
-    map: str = "minicity"
-    intersection_id: str = "I0"
+    map: str = "city"
+    intersection_id: str = "I1"
     signal_rate: float = 2.0
     clearance_speed_mps: float = 0.225
 

@@ -47,8 +47,8 @@ class OnlineDetectorParams:
     threat_distance_m: float = 3.0
     absent_hold_ticks: int = 20
     standing_clear_ticks: int = 20
-    intersection_id: str | None = "I0"
-    map_name: str = "minicity"
+    intersection_id: str | None = "I1"
+    map_name: str = "city"
     bridge_gap_s: float = 1.0
     future_tolerance_s: float = 0.5
     max_age_s: float = 2.0

@@ -59,7 +59,7 @@ class AutonomyParams:
     limits.yaml loaded under ``planner``, ``controller`` and ``limits``."""
 
     rate: float = 20.0
-    map: str = "minicity"
+    map: str = "city"
     seed: int = 0
     synthetic_manual_driver: bool = True
     allow_failure_injection: bool = True

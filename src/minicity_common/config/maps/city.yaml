@@ -1,4 +1,4 @@
-# MiniCity "city" HD map (issue 15, in progress: not yet the default of any launch file or command).
+# MiniCity "city" HD map (issue 15): the default map of the launch files and the live/batch city commands.
 # A 1/10-scale town on a 10 m grid, two-lane roads (one lane per direction), right-hand traffic:
 #
 #      west loop          I3 (T) ---------------- R1 (roundabout) -- NE block loop

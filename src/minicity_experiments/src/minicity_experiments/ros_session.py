@@ -211,8 +211,9 @@ class TopicProbe:
         self.sub.unregister()
 
 
-def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="minicity", camera=True,
-                    intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15) -> list:
+def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="city", camera=True,
+                    intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15,
+                    route_mode="mission") -> list:
     """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
@@ -224,6 +225,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
     at the map's first intersection unless the dict sets other private parameters, e.g.
     ``{"watch_radius_m": 0}``: every car everywhere).
     ``progress``: optional callable(session) called about once per wall second while it runs.
+    ``route_mode``: the cars' planner route mode (car.launch): mission, scripted or random.
     """
     bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
     bag_prefix.parent.mkdir(parents=True, exist_ok=True)
@@ -235,7 +237,8 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="min
         session.wait_for_topic("/rosout", timeout=30)
         time.sleep(1.0)
         for k, (name, mode) in enumerate(cars):
-            session.launch("launch/car.launch", car=name, failure=mode, seed=seed * 100 + k, map=map_name)
+            session.launch("launch/car.launch", car=name, failure=mode, seed=seed * 100 + k, map=map_name,
+                           route_mode=route_mode)
         if intersection is not None:
             # one intersection computer per intersection of the map, as minicity_sil.launch starts them
             from minicity_common.map import load_map

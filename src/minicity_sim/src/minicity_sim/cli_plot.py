@@ -8,8 +8,8 @@ import numpy as np
 
 
 def add_arguments(parser):
-    parser.add_argument("--map", default="minicity",
-                        help="map name (config/maps/<name>.yaml) or path to a map yaml (default: minicity)")
+    parser.add_argument("--map", default="city",
+                        help="map name (config/maps/<name>.yaml) or path to a map yaml (default: city; the figure-eight: minicity)")
     parser.add_argument("--out", required=True, help="output PNG path")
     parser.add_argument("--title", default=None, help="plot title (default: the map name)")
     parser.add_argument("--trajectory", action="append", default=[], metavar="LABEL=FILE",

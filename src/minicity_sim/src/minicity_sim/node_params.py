@@ -44,7 +44,7 @@ class SimNodeParams:
     """Private parameters of ``nodes/sim``."""
 
     cars: object = 2                    # count, or list of names
-    map: str = "minicity"               # map name or yaml path
+    map: str = "city"                   # map name or yaml path
     seed: int = 0
     duration: float = 0.0               # s of sim time, 0 = run forever
     dt: float = 0.01                    # s, world step
@@ -81,7 +81,7 @@ class CameraSimParams:
     intrinsics: str                     # camera_info yaml path
     extrinsics: str                     # mount yaml path (x y z roll pitch yaw in base_link)
     cars: object = 2
-    map: str = "minicity"
+    map: str = "city"
     rate: float = 15.0                  # Hz, frames per car
     render: RenderParams = field(default_factory=RenderParams)
 
