@@ -4,6 +4,7 @@ arguments are refused before any work."""
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from minicity_experiments.city_eval import CityEvalConfig, build_city, drive
@@ -62,3 +63,53 @@ def test_bad_arguments_are_refused_before_working(argv, named, tmp_path):
     assert proc.returncode != 0
     assert named in proc.stderr and "Traceback" not in proc.stderr
     assert "wall" not in proc.stderr                                 # no progress line: nothing ran
+
+
+def test_a_recorded_drive_scores_like_the_batch_drive(tmp_path):
+    """The batch red-light scenario written to a real bag (ground-truth poses at the control rate,
+    each intersection's signal_state at 2 Hz as the intersection computers publish it) and scored
+    by score_bag: the same red-light run, passages and lane keeping as the batch monitor found."""
+    from minicity_common.map import load_map
+    from minicity_common.traffic_light import GREEN, RED, YELLOW
+    from minicity_experiments.city_eval import score_bag
+    from minicity_learning.bagio import BagWriter
+
+    city = load_map("city")
+    north = city.intersections["I1"].approach_of_arm("north").lane_id
+    west = city.intersections["I1"].approach_of_arm("west").lane_id
+    config = CityEvalConfig(map_name="city", cars=2, minutes=0.25, seed=1, modes=("speeding", "nominal"), stuck_s=5.0)
+    bc = build_city(config, city, spawns=[(north, city.lanes[north].length - 2.0),
+                                          (west, city.lanes[west].length - 2.0)])
+    batch = drive(bc, config)
+    res = bc.result
+    code = {RED: 0, GREEN: 1, YELLOW: 3}
+    bag = tmp_path / "drive.bag"
+    with BagWriter(bag) as writer:
+        st = writer.store.types
+        for k, name in enumerate(bc.names):
+            writer.write_poses(f"/{name}/ground_truth/pose", res.t, res.poses[:, k])
+        for step in range(int(res.duration_s * 2) + 1):
+            t = 0.5 * step
+            for iid, it in city.intersections.items():
+                lights = bc.controllers[iid].signal.state(t)
+                lanes = list(lights)
+                header = st["std_msgs/msg/Header"](seq=step, stamp=st["builtin_interfaces/msg/Time"](
+                    sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="")
+                msg = st["minicity_msgs/msg/SignalState"](
+                    header=header, intersection_id=iid, control="signal", approaches=lanes,
+                    states=np.array([code[lights[lane].colour] for lane in lanes], dtype=np.uint8),
+                    time_to_change=np.array([lights[lane].time_to_change_s for lane in lanes], dtype=np.float32),
+                    holders=[], flagged_vehicles=[])
+                writer.write_message(f"/intersection/{iid}/signal_state", t, msg, "minicity_msgs/msg/SignalState")
+    live = score_bag([bag], city, list(zip(bc.names, bc.modes)), config)
+    assert [(v["car"], v["approach"], v["colour"]) for v in live["red_light_violations"]] == \
+        [(v["car"], v["approach"], v["colour"]) for v in batch["red_light_violations"]] == [("car1", north, "red")]
+    assert live["red_light_violations"][0]["t"] == pytest.approx(batch["red_light_violations"][0]["t"], abs=0.1)
+    for name in bc.names:
+        assert live["per_car"][name]["passages"] == batch["per_car"][name]["passages"]
+        assert live["per_car"][name]["lateral_offset_p99_m"] == pytest.approx(
+            batch["per_car"][name]["lateral_offset_p99_m"], abs=0.002)
+    assert [s["car"] for s in live["stuck"]] == ["car2"]              # standing at the red > stuck_s
+    assert not live["stop_reasons_recorded"] and "held_by_a_light" in live["not_scored"]
+    assert "every_car_reached_a_destination" not in live["checks"]
+    assert live["overall"]["signal_state_rate_hz"]["I1"] == pytest.approx(2.0, abs=0.05)

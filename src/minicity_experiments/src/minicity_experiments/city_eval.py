@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from minicity_common.traffic_light import RED, YELLOW
+from minicity_common.traffic_light import GREEN, RED, YELLOW
 
 HOLD_BY_LIGHT = ("red_light", "yellow_light")
 
@@ -59,6 +59,9 @@ class CityEvalConfig:
     yellow_margin_m: float = 0.05
     require_all_passages: bool = True
     lane_observation: bool = True
+    live: bool = False                   # a live SIL session scored from its bag (else the batch city)
+    rtf: float = 1.0                     # live: sim seconds per wall second
+    camera: bool = True                  # live: camera rendering and lane detection in the loop
 
     def check(self):
         """ValueError naming the argument when one is out of range; the map must load."""
@@ -66,7 +69,7 @@ class CityEvalConfig:
 
         if isinstance(self.cars, bool) or not isinstance(self.cars, int) or self.cars < 1:
             raise ValueError(f"--cars must be an integer >= 1, got {self.cars!r}")
-        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s"):
+        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s", "rtf"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
@@ -110,17 +113,22 @@ class _Approach:
 
 
 class CityMonitor:
-    """Scores a :class:`BatchCity` from its ground truth, one call per control period."""
+    """Scores a city drive from plain per-tick inputs, one :meth:`update` per control period (50 ms).
 
-    def __init__(self, bc, config: CityEvalConfig):
+    Fed by a :class:`BatchCity` (:func:`batch_inputs`, in :func:`drive`) or by a recorded live bag
+    (:func:`score_bag`): the same definitions for both. ``length_m``/``rear_overhang_m``: the cars'
+    footprint (rectangle from ``rear_overhang_m`` behind the pose to ``length_m`` ahead of that)."""
+
+    def __init__(self, city_map, names, modes, config: CityEvalConfig, length_m: float, rear_overhang_m: float):
         from minicity_autonomy.planner import load_planner_params
 
-        self.bc, self.cfg = bc, config
-        m = bc.map
+        self.cfg = config
+        m = city_map
         self.map = m
-        self.n = bc.n
+        self.names, self.modes = list(names), list(modes)
+        self.n = len(self.names)
         self.regions = list(m.intersections) + list(m.roundabouts)
-        self.passages = {nm: {r: 0 for r in self.regions} for nm in bc.names}
+        self.passages = {nm: {r: 0 for r in self.regions} for nm in self.names}
         self.region_now = [None] * self.n
         self.signal_ids = [iid for iid, it in m.intersections.items() if it.control == "signal"]
         self.approaches = [_Approach(iid, ap, m) for iid in self.signal_ids
@@ -144,35 +152,44 @@ class CityMonitor:
         self._deadlocked = False
         self.reasons = [dict() for _ in range(self.n)]    # stop reason -> control ticks
         self.ticks = 0
-        self.reach = bc.world.params.length - bc.world.params.rear_overhang
+        self.reach = length_m - rear_overhang_m              # rear axle to front bumper
+        self.centre_offset = 0.5 * length_m - rear_overhang_m  # rear axle to footprint centre
+
+    @classmethod
+    def for_batch(cls, bc, config: CityEvalConfig) -> "CityMonitor":
+        p = bc.world.params
+        return cls(bc.map, bc.names, bc.modes, config, p.length, p.rear_overhang)
 
     def _stopping_distance(self, v: float) -> float:
         return v * self.stop_lag + v * v / (2.0 * self.yellow_decel)
 
-    def update(self, t: float):
-        bc, w = self.bc, self.bc.world
-        poses, speeds = w.poses, w.state[:, 3]
+    def update(self, t: float, poses, speeds, lights: dict, stop_reasons=None, lanes=None):
+        """One control tick at time ``t`` (s): ``poses`` [n, 3] (x m, y m, yaw rad of the rear axle),
+        ``speeds`` [n] m/s, ``lights`` {intersection id: {approach lane id: colour or None}},
+        ``stop_reasons`` [n] the planner's stop reason ("driving" when none; None: unknown),
+        ``lanes`` [n] the planner's lane (None: unknown)."""
+        poses, speeds = np.asarray(poses, float), np.asarray(speeds, float)
+        stop_reasons = list(stop_reasons) if stop_reasons is not None else [None] * self.n
+        lanes = list(lanes) if lanes is not None else [None] * self.n
         self.ticks += 1
-        centres = w.footprints().mean(axis=1)
+        centres = poses[:, :2] + self.centre_offset * np.column_stack((np.cos(poses[:, 2]), np.sin(poses[:, 2])))
         for i in range(self.n):
             x, y = float(centres[i, 0]), float(centres[i, 1])
             region = self.map.in_intersection(x, y) or self.map.in_roundabout(x, y)
             prev = self.region_now[i]
             if prev is not None and region != prev:
-                self.passages[bc.names[i]][prev] += 1
+                self.passages[self.names[i]][prev] += 1
             self.region_now[i] = region
-            out = bc.fleet.outputs[i]
-            reason = (out.plan.stop_reason or "driving") if out is not None and out.plan is not None else "none"
+            reason = stop_reasons[i] or "none"
             self.reasons[i][reason] = self.reasons[i].get(reason, 0) + 1
-        self._lights(t, poses, speeds)
-        self._standstill(t, speeds)
+        self._lights(t, poses, speeds, lights)
+        self._standstill(t, poses, speeds, stop_reasons, lanes)
 
     # ---- lights ------------------------------------------------------------------------------
-    def _lights(self, t, poses, speeds):
+    def _lights(self, t, poses, speeds, lights):
         front = poses[:, :2] + self.reach * np.column_stack((np.cos(poses[:, 2]), np.sin(poses[:, 2])))
-        states = {iid: self.bc.controllers[iid].signal.state(t) for iid in self.signal_ids}
         for k, ap in enumerate(self.approaches):
-            colour = states[ap.iid][ap.lane_id].colour
+            colour = lights.get(ap.iid, {}).get(ap.lane_id)
             rel = front - ap.mid
             before = -(rel @ ap.along)
             lateral = np.abs(rel @ ap.normal)
@@ -195,7 +212,7 @@ class CityMonitor:
             with np.errstate(invalid="ignore"):
                 crossed = np.flatnonzero((was > 0) & (was < 0.5) & (now <= 0))
             for i in crossed:
-                event = {"t": round(t, 3), "car": self.bc.names[i], "mode": self.bc.modes[i],
+                event = {"t": round(t, 3), "car": self.names[i], "mode": self.modes[i],
                          "intersection": ap.iid, "approach": ap.lane_id, "colour": colour,
                          "speed_mps": round(float(speeds[i]), 3)}
                 watch = self._yellow_watch.get((int(i), ap.lane_id))
@@ -207,7 +224,7 @@ class CityMonitor:
             self._colour[ap.lane_id] = colour
 
     # ---- standstill, deadlock ----------------------------------------------------------------
-    def _standstill(self, t, speeds):
+    def _standstill(self, t, poses, speeds, stop_reasons, lanes):
         moving = np.abs(speeds) > self.cfg.moving_speed_mps
         for i in range(self.n):
             if moving[i]:
@@ -219,16 +236,13 @@ class CityMonitor:
             still = t - self.still_since[i]
             if still > self.longest_still[i]:
                 self.longest_still[i] = still
-                self.longest_still_at[i] = [round(float(v), 2) for v in self.bc.world.poses[i, :2]]
+                self.longest_still_at[i] = [round(float(v), 2) for v in poses[i, :2]]
             if still > self.cfg.stuck_s and not self._stuck_now[i]:
                 self._stuck_now[i] = True
-                out = self.bc.fleet.outputs[i]
-                self.stuck.append({"t": round(t, 3), "car": self.bc.names[i], "mode": self.bc.modes[i],
+                self.stuck.append({"t": round(t, 3), "car": self.names[i], "mode": self.modes[i],
                                    "since": round(self.still_since[i], 3),
-                                   "reason": out.plan.stop_reason if out is not None else None,
-                                   "lane": out.plan.lane_id if out is not None else None})
-        held = any(out is not None and out.plan is not None and out.plan.stop_reason in HOLD_BY_LIGHT
-                   for out in self.bc.fleet.outputs)
+                                   "reason": stop_reasons[i], "lane": lanes[i]})
+        held = any(reason in HOLD_BY_LIGHT for reason in stop_reasons)
         if np.any(moving) or held:
             if self._deadlocked:
                 self.deadlocks[-1]["until"] = round(t, 3)
@@ -241,8 +255,7 @@ class CityMonitor:
         if still > self.cfg.deadlock_s and not self._deadlocked:
             self._deadlocked = True
             self.deadlocks.append({"since": round(self.fleet_still_since, 3), "until": None,
-                                   "reasons": {nm: out.plan.stop_reason for nm, out in
-                                               zip(self.bc.names, self.bc.fleet.outputs) if out is not None}})
+                                   "reasons": dict(zip(self.names, stop_reasons))})
 
 
 def spawn_poses(city_map, n: int, seed: int) -> list:
@@ -265,12 +278,22 @@ def build_city(config: CityEvalConfig, city_map=None, spawns=None):
                      planner_params=planner, lane_observation=config.lane_observation)
 
 
+def batch_inputs(bc) -> dict:
+    """The :meth:`CityMonitor.update` inputs of a :class:`BatchCity` now (ground truth, the
+    controllers' lights, the planners' stop reasons and lanes)."""
+    w = bc.world
+    lights = {iid: {lane: st.colour for lane, st in bc.controllers[iid].signal.state(w.t).items()}
+              for iid, it in bc.map.intersections.items() if it.control == "signal"}
+    plans = [out.plan if out is not None else None for out in bc.fleet.outputs]
+    return {"poses": w.poses, "speeds": w.state[:, 3], "lights": lights,
+            "stop_reasons": [(plan.stop_reason or "driving") if plan is not None else None for plan in plans],
+            "lanes": [plan.lane_id if plan is not None else None for plan in plans]}
+
+
 def drive(bc, config: CityEvalConfig, progress=None, setup_s: float = 0.0) -> dict:
     """Run ``bc`` for ``config.minutes`` of sim time scored by a :class:`CityMonitor`; the result
     dict (see :func:`summarize`). ``progress(text)`` gets a line every sim minute."""
-    from minicity_sim.trajectory_metrics import lateral_offsets
-
-    monitor = CityMonitor(bc, config)
+    monitor = CityMonitor.for_batch(bc, config)
     n_steps = int(round(config.minutes * 60.0 / bc.world.dt))
     per_tick = max(int(round(bc.control_period_s / bc.world.dt)), 1)
     wall, cpu = time.perf_counter(), time.process_time()
@@ -278,7 +301,7 @@ def drive(bc, config: CityEvalConfig, progress=None, setup_s: float = 0.0) -> di
     for _ in range(n_steps):
         bc.step()
         if bc.world.steps % per_tick == 0:
-            monitor.update(bc.world.t)
+            monitor.update(bc.world.t, **batch_inputs(bc))
         if progress is not None and bc.world.t + 1e-9 >= next_report:
             next_report += 60.0
             reached = sum(len(d.planner.mission.reached) for d in bc.fleet.drivers if d.planner.mission is not None)
@@ -286,8 +309,24 @@ def drive(bc, config: CityEvalConfig, progress=None, setup_s: float = 0.0) -> di
                      f"collisions {sum(e.kind == 'collision' for e in bc.world.events)}  "
                      f"red {len(monitor.red_violations)}  stuck {len(monitor.stuck)}")
     run_wall_s, run_cpu_s = time.perf_counter() - wall, time.process_time() - cpu
-    result = summarize(bc, monitor, bc.finish(), config, run_wall_s, setup_s, lateral_offsets)
-    result["overall"].update(cpu_s=round(run_cpu_s, 1),
+    res = bc.finish()
+    departures = {nm: 0 for nm in bc.names}
+    collisions = []
+    for ev in bc.world.events:
+        if ev.kind == "road_departure":
+            for k in ev.cars:
+                departures[bc.names[k]] += 1
+        elif ev.kind == "collision":
+            collisions.append({"t": round(ev.t, 3), "cars": [bc.names[k] for k in ev.cars],
+                               "x": round(ev.x, 3), "y": round(ev.y, 3)})
+    destinations = {nm: len(d.planner.mission.reached) if d.planner.mission is not None else 0
+                    for nm, d in zip(bc.names, bc.fleet.drivers)}
+    result = summarize(monitor, config, {nm: res.poses[:, i] for i, nm in enumerate(bc.names)}, res.duration_s,
+                       collisions, departures, destinations, run_wall_s, setup_s)
+    result["overall"].update(detector_estimates=len(res.estimates),
+                             cars_flagged_unsafe=sorted({e["vehicle"] for e in res.estimates if e["flagged"]}),
+                             warnings_delivered=sum(w["active"] for w in res.warnings),
+                             cpu_s=round(run_cpu_s, 1),
                              x_real_time_per_cpu_s=round(result["overall"]["sim_s"] / max(run_cpu_s, 1e-9), 3))
     return result
 
@@ -300,33 +339,155 @@ def run_city_eval(config: CityEvalConfig, progress=None) -> dict:
     return drive(bc, config, progress, time.perf_counter() - wall)
 
 
-def summarize(bc, monitor, res, config, run_wall_s, setup_s, lateral_offsets) -> dict:
-    nominal = {nm for nm, m in zip(bc.names, bc.modes) if m == "nominal"}
-    cars = {}
-    departures = {nm: 0 for nm in bc.names}
+# ---- a recorded live session -----------------------------------------------------------------
+SIGNAL_COLOURS = {0: RED, 1: GREEN, 2: "warning", 3: YELLOW}   # minicity_msgs/SignalState states
+
+
+def _stamp_s(header) -> float:
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
+class _SignalTimeline:
+    """One intersection's recorded signal_state: the colour per approach at t is the last message's
+    at or before t, or, once that message's time_to_change has run out, the next message's."""
+
+    def __init__(self, messages):
+        rows = sorted(((_stamp_s(m.header), m) for _, m in messages), key=lambda r: r[0])
+        self.t = np.array([r[0] for r in rows])
+        self.colours, self.change_at = [], []
+        for stamp, m in rows:
+            self.colours.append({lane: SIGNAL_COLOURS.get(int(s), "unknown") for lane, s in zip(m.approaches, m.states)})
+            self.change_at.append({lane: stamp + float(ttc) for lane, ttc in zip(m.approaches, m.time_to_change)})
+
+    def at(self, t: float) -> dict:
+        k = int(np.searchsorted(self.t, t, side="right")) - 1
+        if k < 0:
+            return {}
+        out = dict(self.colours[k])
+        if k + 1 < len(self.t):
+            for lane, change in self.change_at[k].items():
+                if t >= change:
+                    out[lane] = self.colours[k + 1].get(lane, out[lane])
+        return out
+
+
+def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wall_s=None, setup_s=0.0) -> dict:
+    """Score a recorded live session (``bags``: its bag paths in order) with :class:`CityMonitor`:
+    ground-truth poses (/<car>/ground_truth/pose) interpolated to the 50 ms grid, speeds from their
+    differences, the lights from /intersection/<id>/signal_state (:class:`_SignalTimeline`), stop
+    reasons from /<car>/plan/status (last at or before t; unknown when not recorded), collisions
+    and road departures from /sim/collisions. The bag records no mission progress, so destinations
+    are not scored (``not_scored``); passages through every intersection and roundabout are.
+    ``cars``: [(name, mode)]; ``vehicle``: the sim's VehicleParams (default its vehicle.yaml)."""
+    from minicity_learning.bagio import read_bag, read_messages
+    from minicity_sim.vehicle import VehicleParams
+
+    vehicle = vehicle if vehicle is not None else VehicleParams.from_yaml()
+    names = [n for n, _ in cars]
+    bags = [bags] if isinstance(bags, (str, bytes)) or hasattr(bags, "suffix") else list(bags)
+    tracks = {n: ([], []) for n in names}
+    recorded = set()
+    signal_msgs = {iid: [] for iid in city_map.intersections}
+    status = {n: [] for n in names}
+    events = []
+    for bag in bags:
+        contents = read_bag(bag, pose_topics=[f"/{n}/ground_truth/pose" for n in names])
+        recorded |= set(contents.topics)
+        for n in names:
+            stream = contents.streams.get(f"/{n}/ground_truth/pose")
+            if stream is not None:
+                tracks[n][0].append(stream.t)
+                tracks[n][1].append(stream.poses)
+        for iid in signal_msgs:
+            if f"/intersection/{iid}/signal_state" in contents.topics:
+                signal_msgs[iid] += read_messages(bag, f"/intersection/{iid}/signal_state")
+        for n in names:
+            if f"/{n}/plan/status" in contents.topics:
+                status[n] += [(t_ns * 1e-9, m.data) for t_ns, m in read_messages(bag, f"/{n}/plan/status")]
+        if "/sim/collisions" in contents.topics:
+            events += [m for _, m in read_messages(bag, "/sim/collisions")]
+    t_of, pose_of = {}, {}
+    for n in names:
+        if not tracks[n][0] or sum(len(t) for t in tracks[n][0]) < 2:
+            raise ValueError(f"{', '.join(map(str, bags))}: no ground-truth poses of {n}")
+        t_of[n], pose_of[n] = np.concatenate(tracks[n][0]), np.concatenate(tracks[n][1])
+    signal_ids = [iid for iid, it in city_map.intersections.items() if it.control == "signal"]
+    missing = [iid for iid in signal_ids if not signal_msgs[iid]]
+    if missing:
+        raise ValueError(f"{', '.join(map(str, bags))}: no /intersection/<id>/signal_state of {', '.join(missing)}")
+    lights = {iid: _SignalTimeline(signal_msgs[iid]) for iid in signal_ids}
+    t0, t1 = max(t[0] for t in t_of.values()), min(t[-1] for t in t_of.values())
+    grid = np.arange(t0, t1 + 1e-9, 0.05)
+    poses = np.empty((len(grid), len(names), 3))
+    speeds = np.empty((len(grid), len(names)))
+    for i, n in enumerate(names):
+        t, p = t_of[n], pose_of[n]
+        poses[:, i, 0] = np.interp(grid, t, p[:, 0])
+        poses[:, i, 1] = np.interp(grid, t, p[:, 1])
+        poses[:, i, 2] = np.interp(grid, t, np.unwrap(p[:, 2]))
+        dt = np.diff(t)
+        v = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1])) / np.where(dt > 0, dt, np.inf)
+        speeds[:, i] = np.interp(grid, 0.5 * (t[1:] + t[:-1]), v)
+    status_t = {n: np.array([r[0] for r in status[n]]) for n in names}
+    have_status = all(f"/{n}/plan/status" in recorded for n in names)
+    monitor = CityMonitor(city_map, names, [m for _, m in cars], config, vehicle.length, vehicle.rear_overhang)
+    for k, t in enumerate(grid):
+        reasons = None
+        if have_status:
+            reasons = []
+            for n in names:
+                j = int(np.searchsorted(status_t[n], t, side="right")) - 1
+                reasons.append(status[n][j][1] if j >= 0 else None)
+        monitor.update(float(t), poses[k], speeds[k], {iid: tl.at(float(t)) for iid, tl in lights.items()}, reasons)
+    departures = {n: 0 for n in names}
     collisions = []
-    for ev in bc.world.events:
-        if ev.kind == "road_departure":
-            for k in ev.cars:
-                departures[bc.names[k]] += 1
-        elif ev.kind == "collision":
-            pair = [bc.names[k] for k in ev.cars]
-            collisions.append({"t": round(ev.t, 3), "cars": pair, "x": round(ev.x, 3), "y": round(ev.y, 3),
-                               "nominal_pair": all(nm in nominal for nm in pair)})
-    for i, nm in enumerate(bc.names):
-        poses = res.poses[:, i]
-        d = lateral_offsets(bc.map, poses)
+    for msg in events:
+        if msg.kind == "road_departure" and msg.vehicle_a in departures:
+            departures[msg.vehicle_a] += 1
+        elif msg.kind == "car_car":
+            collisions.append({"t": round(_stamp_s(msg.header), 3), "cars": [msg.vehicle_a, msg.vehicle_b],
+                               "x": round(msg.location.x, 3), "y": round(msg.location.y, 3)})
+    result = summarize(monitor, config, {n: pose_of[n] for n in names}, float(t1 - t0), collisions, departures,
+                       None, run_wall_s, setup_s)
+    rates = {}
+    for iid in signal_ids:
+        stamps = lights[iid].t
+        rates[iid] = round((len(stamps) - 1) / (stamps[-1] - stamps[0]), 3) if len(stamps) > 1 and \
+            stamps[-1] > stamps[0] else 0.0
+    result["overall"]["signal_state_rate_hz"] = rates
+    result["stop_reasons_recorded"] = have_status
+    result["not_scored"] = {"every_car_reached_a_destination":
+                            "the recording has no mission progress (plan/status carries only the stop reason); "
+                            "passages through every intersection and roundabout are scored instead"}
+    if not have_status:
+        result["not_scored"]["held_by_a_light"] = "no /<car>/plan/status recorded: deadlock counts every fleet " \
+                                                  "standstill, lights included"
+    return result
+
+
+def summarize(monitor, config, tracks, duration_s, collisions, departures, destinations,
+              run_wall_s, setup_s) -> dict:
+    """The result dict of a scored drive. ``tracks`` {car: poses [N, 3]} (lane keeping, distance);
+    ``collisions`` [{"t", "cars", "x", "y"}]; ``departures`` {car: count}; ``destinations`` {car:
+    count} or None (not known: the destination check is left out of the verdict)."""
+    from minicity_sim.trajectory_metrics import lateral_offsets
+
+    names, modes = monitor.names, monitor.modes
+    nominal = {nm for nm, m in zip(names, modes) if m == "nominal"}
+    collisions = [dict(c, nominal_pair=all(nm in nominal for nm in c["cars"])) for c in collisions]
+    cars = {}
+    for i, nm in enumerate(names):
+        poses = np.asarray(tracks[nm], float)
+        d = lateral_offsets(monitor.map, poses)
         step = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
-        mission = bc.fleet.drivers[i].planner.mission
-        reached = len(mission.reached) if mission is not None else 0
         missing = [r for r, k in monitor.passages[nm].items() if k == 0]
         cars[nm] = {
-            "mode": bc.modes[i],
-            "destinations_reached": reached,
+            "mode": modes[i],
+            "destinations_reached": destinations[nm] if destinations is not None else None,
             "passages": dict(monitor.passages[nm]),
             "never_passed": missing,
             "distance_m": round(float(step.sum()), 2),
-            "mean_speed_mps": round(float(step.sum() / max(res.duration_s, 1e-9)), 4),
+            "mean_speed_mps": round(float(step.sum() / max(duration_s, 1e-9)), 4),
             "lateral_offset_p50_m": round(float(np.percentile(d, 50)), 4) if len(d) else None,
             "lateral_offset_p99_m": round(float(np.percentile(d, 99)), 4) if len(d) else None,
             "road_departures": departures[nm],
@@ -341,9 +502,10 @@ def summarize(bc, monitor, res, config, run_wall_s, setup_s, lateral_offsets) ->
     yellow = [v for v in monitor.yellow_violations if v["car"] in nominal]
     stuck = [s for s in monitor.stuck if s["car"] in nominal]
     missing = {nm: c["never_passed"] for nm, c in cars.items() if nm in nominal and c["never_passed"]}
+    known = destinations is not None
     overall = {
-        "destinations_reached": sum(c["destinations_reached"] for c in cars.values()),
-        "destinations_min_per_car": min(c["destinations_reached"] for c in nom) if nom else None,
+        "destinations_reached": sum(c["destinations_reached"] for c in cars.values()) if known else None,
+        "destinations_min_per_car": min(c["destinations_reached"] for c in nom) if nom and known else None,
         "passages": {r: sum(c["passages"][r] for c in cars.values()) for r in monitor.regions},
         "cars_missing_a_passage": missing,
         "collisions_nominal": sum(c["nominal_pair"] for c in collisions),
@@ -358,27 +520,26 @@ def summarize(bc, monitor, res, config, run_wall_s, setup_s, lateral_offsets) ->
         "road_departures_nominal": sum(c["road_departures"] for c in nom),
         "lateral_offset_p99_m_max": round(max(p99), 4) if p99 else None,
         "lateral_offset_p99_m_median": round(float(np.median(p99)), 4) if p99 else None,
-        "detector_estimates": len(res.estimates),
-        "cars_flagged_unsafe": sorted({e["vehicle"] for e in res.estimates if e["flagged"]}),
-        "warnings_delivered": sum(w["active"] for w in res.warnings),
-        "sim_s": round(res.duration_s, 3),
-        "wall_s": round(run_wall_s, 1),
+        "sim_s": round(duration_s, 3),
+        "wall_s": round(run_wall_s, 1) if run_wall_s is not None else None,
         "setup_wall_s": round(setup_s, 1),
-        "x_real_time": round(res.duration_s / max(run_wall_s, 1e-9), 3),
+        "x_real_time": round(duration_s / max(run_wall_s, 1e-9), 3) if run_wall_s is not None else None,
     }
     checks = {
         "no_collision_among_nominal_cars": overall["collisions_nominal"] == 0,
         "no_deadlock": overall["deadlocks"] == 0 and overall["stuck_cars"] == 0,
         "no_red_light_violation": overall["red_light_violations_nominal"] == 0,
         "no_yellow_violation": overall["yellow_violations_nominal"] == 0,
-        "every_car_reached_a_destination": bool(nom) and overall["destinations_min_per_car"] >= 1,
+        "every_car_reached_a_destination": bool(nom) and known and overall["destinations_min_per_car"] >= 1,
         "every_car_passed_every_intersection_and_roundabout": not missing or not config.require_all_passages,
         "no_road_departure": overall["road_departures_nominal"] == 0,
     }
+    if not known:
+        del checks["every_car_reached_a_destination"]
     return {
         "command": config_command(config),
-        "map": bc.map.name, "cars": config.cars, "minutes": config.minutes, "seed": config.seed,
-        "detector": config.detector, "lane_observation": config.lane_observation,
+        "map": monitor.map.name, "cars": len(names), "minutes": config.minutes, "seed": config.seed,
+        "detector": config.detector, "lane_observation": config.lane_observation, "live": config.live,
         "definitions": {"deadlock_s": config.deadlock_s, "stuck_s": config.stuck_s,
                         "moving_speed_mps": config.moving_speed_mps, "light_delivery_s": config.light_delivery_s,
                         "yellow_margin_m": config.yellow_margin_m},
@@ -390,8 +551,12 @@ def summarize(bc, monitor, res, config, run_wall_s, setup_s, lateral_offsets) ->
 
 
 def config_command(config: CityEvalConfig) -> str:
-    cmd = (f"minicity drive-eval --batch --map {config.map_name} --cars {config.cars} "
+    cmd = (f"minicity drive-eval{'' if config.live else ' --batch'} --map {config.map_name} --cars {config.cars} "
            f"--minutes {config.minutes:g} --seed {config.seed}")
+    if config.live and config.rtf != 1.0:
+        cmd += f" --rtf {config.rtf:g}"
+    if config.live and not config.camera:
+        cmd += " --no-camera"
     if tuple(config.modes) != ("nominal",):
         cmd += f" --modes {','.join(config.modes)}"
     if config.detector:
@@ -402,19 +567,28 @@ def config_command(config: CityEvalConfig) -> str:
 def markdown(result: dict) -> str:
     """A short markdown report of :func:`run_city_eval`'s result."""
     o = result["overall"]
-    lines = [f"# Batch city: {result['cars']} cars, {result['minutes']:g} sim min on `{result['map']}` "
+    kind = "Live SIL" if result.get("live") else "Batch city"
+    dest = "not recorded" if o["destinations_reached"] is None else \
+        f"{o['destinations_reached']} (min per car {o['destinations_min_per_car']})"
+    speed = "" if o["x_real_time"] is None else f" (x{o['x_real_time']:.2f} real time)"
+    wall = "" if o["wall_s"] is None else f" in {o['wall_s']:.0f} wall s"
+    lines = [f"# {kind}: {result['cars']} cars, {result['minutes']:g} sim min on `{result['map']}` "
              f"(seed {result['seed']})", "",
              f"`{result['command']}`", "",
              f"Verdict: **{'passed' if result['passed'] else 'FAILED'}** "
              + ", ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'NO'}" for k, v in result["checks"].items()), "",
-             f"{o['sim_s']:.0f} sim s in {o['wall_s']:.0f} wall s (x{o['x_real_time']:.2f} real time); "
-             f"destinations reached {o['destinations_reached']} (min per car {o['destinations_min_per_car']}); "
+             f"{o['sim_s']:.0f} sim s{wall}{speed}; destinations reached {dest}; "
              f"collisions among nominal cars {o['collisions_nominal']}; deadlocks {o['deadlocks']}, stuck cars "
              f"{o['stuck_cars']} (longest standstill {o['longest_standstill_s']:.0f} s); red-light violations "
              f"{o['red_light_violations_nominal']}, yellow {o['yellow_violations_nominal']}; road departures "
              f"{o['road_departures_nominal']}; lateral p99 max {100 * (o['lateral_offset_p99_m_max'] or 0):.1f} cm.",
              ""]
-    if result["detector"]:
+    for check, why in result.get("not_scored", {}).items():
+        lines += [f"Not scored: {check.replace('_', ' ')}: {why}.", ""]
+    if "signal_state_rate_hz" in o:
+        lines += ["Recorded signal_state rate (Hz): " + ", ".join(f"{k} {v:.2f}" for k, v in
+                                                                o["signal_state_rate_hz"].items()) + ".", ""]
+    if result["detector"] and "detector_estimates" in o:
         lines += [f"Intersection computers' detector `{result['detector']}`: {o['detector_estimates']} estimates, "
                   f"cars flagged unsafe: {', '.join(o['cars_flagged_unsafe']) or 'none'}, "
                   f"{o['warnings_delivered']} active warnings delivered.", ""]
@@ -424,7 +598,8 @@ def markdown(result: dict) -> str:
     lines.append("|" + "---|" * (9 + len(regions)))
     for nm, c in result["per_car"].items():
         p50, p99 = c["lateral_offset_p50_m"], c["lateral_offset_p99_m"]
-        lines.append(f"| {nm} | {c['mode']} | {c['destinations_reached']} | "
+        reached = "n/a" if c["destinations_reached"] is None else c["destinations_reached"]
+        lines.append(f"| {nm} | {c['mode']} | {reached} | "
                      + " | ".join(str(c["passages"][r]) for r in regions)
                      + f" | {c['distance_m']:.0f} | {c['mean_speed_mps']:.3f} | "
                      f"{'' if p50 is None else f'{100 * p50:.1f}'} | {'' if p99 is None else f'{100 * p99:.1f}'} | "

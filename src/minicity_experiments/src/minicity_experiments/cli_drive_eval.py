@@ -1,9 +1,14 @@
 """``minicity drive-eval``: closed-loop SIL driving through the real nodes, scored from the recording.
 
-Starts the SIL city, one car.launch per car and rosbag record on a private ROS master (sim time),
-then reads the bag's ground-truth poses and collision events and reports, per car, intersection
-passages and the turns taken, lane keeping (|lateral offset| p50/p99 outside the intersection box),
-mean speed and road departures, plus car-car collisions.
+Starts the SIL city, one car.launch per car (on missions), one intersection computer per
+intersection (its light; detector ``--intersection MODEL``, default gru) and rosbag record on a
+private ROS master (sim time). On a map with signalized intersections (the city, default) the bag
+is scored by :func:`minicity_experiments.city_eval.score_bag` with the batch city's definitions
+(passages per intersection and roundabout, collisions, deadlock/stuck, red/yellow violations, lane
+keeping; ``--json``, ``--markdown``; destinations are not recorded, so not scored). On the
+figure-eight (``--map minicity``) it reports as before, per car, intersection passages and the
+turns taken, lane keeping (|lateral offset| p50/p99 outside the intersection box), mean speed and
+road departures, plus car-car collisions (the intersection computer only with ``--intersection``).
 
 ``--batch`` runs the headless batch city instead (:mod:`minicity_experiments.city_eval`: the nodes'
 step functions in one process, every car on an endless seeded mission, one intersection computer
@@ -26,22 +31,25 @@ def add_arguments(parser):
     parser.add_argument("--minutes", type=float, default=5.0, help="sim minutes to drive (default 5)")
     parser.add_argument("--rtf", type=float, default=None, help="sim seconds per wall second (default 1; live only)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--map", default="minicity")
+    parser.add_argument("--map", default="city", help="map name (default city; minicity: the figure-eight)")
     parser.add_argument("--no-camera", action="store_true",
                         help="skip camera rendering and lane detection (the planner uses the HD map only)")
     parser.add_argument("--intersection", default=None, metavar="MODEL",
-                        help="also run the intersection computer (reservations, warnings) with this detector")
+                        help="the intersection computers' detector (reservations, warnings); on a map with lights "
+                             "they always run, with gru unless this is given; on the figure-eight only with this")
     parser.add_argument("--out", default=None, help="directory for the bag and results (default: a temp dir)")
     parser.add_argument("--json", default=None, help="write the results as json here")
     parser.add_argument("--batch", action="store_true",
                         help="headless batch city (no ROS): cars on endless seeded missions, lights, roundabout, "
                              "one intersection computer per intersection; scored from the ground truth")
-    parser.add_argument("--markdown", default=None, help="--batch: write a markdown summary here")
+    parser.add_argument("--markdown", default=None,
+                        help="--batch or a live city: write a markdown summary here")
     parser.add_argument("--deadlock-s", type=float, default=30.0,
-                        help="--batch: no car moving and none held by a light for longer than this is a deadlock "
-                             "(s, default 30)")
+                        help="--batch or a live city: no car moving and none held by a light for longer than this "
+                             "is a deadlock (s, default 30)")
     parser.add_argument("--stuck-s", type=float, default=200.0,
-                        help="--batch: a car standing still longer than this in one go is stuck (s, default 200)")
+                        help="--batch or a live city: a car standing still longer than this in one go is stuck "
+                             "(s, default 200)")
 
 
 def read_bag_topics(bag) -> set:
@@ -83,9 +91,7 @@ def run_batch(args) -> int:
                                           ("--out", args.out is not None)) if given]
     if live_only:
         raise SystemExit(f"minicity drive-eval: {', '.join(live_only)} only apply to the live SIL, not to --batch")
-    for flag, path in (("--json", args.json), ("--markdown", args.markdown)):
-        if path is not None and not Path(path).resolve().parent.is_dir():
-            raise SystemExit(f"minicity drive-eval: {flag} {path}: directory {Path(path).parent} does not exist")
+    _check_outputs(args)
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
     config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
                             detector=args.intersection, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s)
@@ -103,11 +109,73 @@ def run_batch(args) -> int:
     return 0 if result["passed"] else 1
 
 
+def _check_outputs(args):
+    for flag, path in (("--json", args.json), ("--markdown", args.markdown)):
+        if path is not None and not Path(path).resolve().parent.is_dir():
+            raise SystemExit(f"minicity drive-eval: {flag} {path}: directory {Path(path).parent} does not exist")
+
+
+def _has_lights(map_name) -> bool:
+    from minicity_common.map import load_map
+
+    try:
+        city_map = load_map(map_name)
+    except (OSError, ValueError, KeyError) as exc:
+        raise SystemExit(f"minicity drive-eval: --map {map_name!r}: {exc}") from None
+    return any(it.control == "signal" for it in city_map.intersections.values())
+
+
+def run_live_city(args) -> int:
+    """A live SIL session on a map with lights, scored from its bag like the batch city."""
+    import sys
+    import time
+
+    from minicity_experiments.city_eval import CityEvalConfig, markdown, score_bag
+    from minicity_experiments.ros_session import run_sil_session
+
+    _check_outputs(args)
+    modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
+    model = args.intersection or "gru"
+    config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
+                            detector=model, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s, live=True,
+                            rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera)
+    try:
+        city_map = config.check()
+    except ValueError as exc:
+        raise SystemExit(f"minicity drive-eval: {exc}") from None
+    cars = [(f"car{i + 1}", m) for i, m in enumerate(config.car_modes())]
+    out = Path(args.out or tempfile.mkdtemp(prefix="minicity-drive-"))
+    started = time.perf_counter()
+    next_line = [started + 60.0]
+
+    def progress(_session):
+        if time.perf_counter() >= next_line[0]:
+            next_line[0] += 60.0
+            print(f"wall {time.perf_counter() - started:6.0f} s", file=sys.stderr, flush=True)
+
+    bags = run_sil_session(cars, config.minutes * 60.0, out / "drive", rtf=config.rtf, seed=config.seed,
+                           map_name=config.map_name, camera=config.camera, intersection={"model": model},
+                           progress=progress)
+    wall_s = time.perf_counter() - started
+    result = score_bag(bags, city_map, cars, config, run_wall_s=wall_s)
+    result["bags"] = [recorded_path(b) for b in bags]
+    text = markdown(result)
+    print(text)
+    print(f"bag: {', '.join(map(str, bags))}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    if args.markdown:
+        Path(args.markdown).write_text(text)
+    return 0 if result["passed"] else 1
+
+
 def run(args) -> int:
     if args.batch:
         return run_batch(args)
+    if _has_lights(args.map):
+        return run_live_city(args)
     if args.markdown is not None:
-        raise SystemExit("minicity drive-eval: --markdown needs --batch")
+        raise SystemExit("minicity drive-eval: --markdown needs --batch or a map with lights")
     from minicity_experiments.ros_session import run_sil_session
     from minicity_common.map import load_map
 
