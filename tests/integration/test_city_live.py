@@ -4,7 +4,8 @@ recorded with the real rosbag record and scored from the bag with the batch city
 (:func:`minicity_experiments.city_eval.score_bag`; short version of
 ``minicity drive-eval --map city --cars 6 --minutes 10``, issue 15): no collision, no red-light or
 yellow violation by a nominal car, no deadlock, lane keeping p99 < 5 cm, the cars moved, every
-intersection's signal_state recorded at about its 2 Hz, the cars' stop reasons recorded.
+intersection's signal_state recorded at about its 2 Hz, the cars' stop reasons and mission
+progress recorded.
 """
 import pytest
 
@@ -32,7 +33,7 @@ def test_two_cars_drive_the_city_live_and_obey_the_lights(tmp_path):
     assert checks["no_yellow_violation"], result["yellow_violations"]
     assert checks["no_deadlock"], (result["deadlocks"], result["stuck"])
     assert checks["no_road_departure"]
-    assert "every_car_reached_a_destination" in result["not_scored"]
+    assert "every_car_reached_a_destination" in checks and not result["not_scored"]   # recorded
     for name, car in result["per_car"].items():
         # drove its mission: I1 can hold a car at red for up to 75 s of its 84 s cycle, so 60 s may
         # hold a car for most of the run; a car that moved off its spawn drove more than 3 m

@@ -375,9 +375,9 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
     """Score a recorded live session (``bags``: its bag paths in order) with :class:`CityMonitor`:
     ground-truth poses (/<car>/ground_truth/pose) interpolated to the 50 ms grid, speeds from their
     differences, the lights from /intersection/<id>/signal_state (:class:`_SignalTimeline`), stop
-    reasons from /<car>/plan/status (last at or before t; unknown when not recorded), collisions
-    and road departures from /sim/collisions. The bag records no mission progress, so destinations
-    are not scored (``not_scored``); passages through every intersection and roundabout are.
+    reasons from /<car>/plan/status (last at or before t; unknown when not recorded), destinations
+    from /<car>/plan/destinations_reached (the last value; when a car's is not recorded,
+    destinations are not scored: ``not_scored``), collisions and road departures from /sim/collisions.
     ``cars``: [(name, mode)]; ``vehicle``: the sim's VehicleParams (default its vehicle.yaml)."""
     from minicity_learning.bagio import read_bag, read_messages
     from minicity_sim.vehicle import VehicleParams
@@ -389,6 +389,7 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
     recorded = set()
     signal_msgs = {iid: [] for iid in city_map.intersections}
     status = {n: [] for n in names}
+    reached = {}
     events = []
     for bag in bags:
         contents = read_bag(bag, pose_topics=[f"/{n}/ground_truth/pose" for n in names])
@@ -404,6 +405,9 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
         for n in names:
             if f"/{n}/plan/status" in contents.topics:
                 status[n] += [(t_ns * 1e-9, m.data) for t_ns, m in read_messages(bag, f"/{n}/plan/status")]
+            if f"/{n}/plan/destinations_reached" in contents.topics:
+                reached[n] = max([reached.get(n, 0)] + [int(m.data) for _, m in
+                                                        read_messages(bag, f"/{n}/plan/destinations_reached")])
         if "/sim/collisions" in contents.topics:
             events += [m for _, m in read_messages(bag, "/sim/collisions")]
     t_of, pose_of = {}, {}
@@ -447,8 +451,9 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
         elif msg.kind == "car_car":
             collisions.append({"t": round(_stamp_s(msg.header), 3), "cars": [msg.vehicle_a, msg.vehicle_b],
                                "x": round(msg.location.x, 3), "y": round(msg.location.y, 3)})
+    destinations = reached if all(n in reached for n in names) else None
     result = summarize(monitor, config, {n: pose_of[n] for n in names}, float(t1 - t0), collisions, departures,
-                       None, run_wall_s, setup_s)
+                       destinations, run_wall_s, setup_s)
     rates = {}
     for iid in signal_ids:
         stamps = lights[iid].t
@@ -456,9 +461,10 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
             stamps[-1] > stamps[0] else 0.0
     result["overall"]["signal_state_rate_hz"] = rates
     result["stop_reasons_recorded"] = have_status
-    result["not_scored"] = {"every_car_reached_a_destination":
-                            "the recording has no mission progress (plan/status carries only the stop reason); "
-                            "passages through every intersection and roundabout are scored instead"}
+    result["not_scored"] = {}
+    if destinations is None:
+        result["not_scored"]["every_car_reached_a_destination"] = \
+            "no /<car>/plan/destinations_reached of " + ", ".join(n for n in names if n not in reached)
     if not have_status:
         result["not_scored"]["held_by_a_light"] = "no /<car>/plan/status recorded: deadlock counts every fleet " \
                                                   "standstill, lights included"

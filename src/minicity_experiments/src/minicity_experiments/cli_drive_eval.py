@@ -5,7 +5,7 @@ intersection (its light; detector ``--intersection MODEL``, default gru) and ros
 private ROS master (sim time). On a map with signalized intersections (the city, default) the bag
 is scored by :func:`minicity_experiments.city_eval.score_bag` with the batch city's definitions
 (passages per intersection and roundabout, collisions, deadlock/stuck, red/yellow violations, lane
-keeping; ``--json``, ``--markdown``; destinations are not recorded, so not scored). On the
+keeping, destinations from each car's plan/destinations_reached; ``--json``, ``--markdown``). On the
 figure-eight (``--map minicity``) it reports as before, per car, intersection passages and the
 turns taken, lane keeping (|lateral offset| p50/p99 outside the intersection box), mean speed and
 road departures, plus car-car collisions (the intersection computer only with ``--intersection``).
