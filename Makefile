@@ -12,10 +12,11 @@ setup:  ## install ROS 1, the venv and build the catkin workspace (idempotent)
 demo: setup  ## the main job in SIL: city, cars, intersection manager, live status, report
 	@$(ENV) && python scripts/demo.py
 
-# Two pytest workers (pytest-xdist). The closed-loop sessions with cameras at x1 (xdist group
-# "live_sil") run one after another on one worker while the other runs the lighter tests: two of
-# them at once would share this 2-core machine's CPU and fall behind real time.
-XDIST := -n 2 --dist loadgroup
+# Two pytest workers (pytest-xdist), each module whole on one worker (tests/conftest.py's scheduler).
+# The closed-loop sessions with cameras at x1 (modules marked xdist_group("live_sil")) run one after
+# another on one worker while the other runs the lighter tests: two of them at once would share
+# this 2-core machine's CPU and fall behind real time.
+XDIST := -n 2
 
 test: setup lint  ## the whole suite: unit tests (no ROS), then integration tests (real ROS master)
 	@$(ENV) && python -m pytest -q -p no:cacheprovider $(XDIST) tests/unit $(PYTEST_ARGS) \

@@ -1,5 +1,8 @@
 """Shared pytest fixtures: a real ROS master per test session and an in-process rospy node."""
 import os
+import re
+from pathlib import Path
+
 import pytest
 
 from minicity_experiments.ros_session import ROOT, RosSession
@@ -7,14 +10,34 @@ from minicity_experiments.ros_session import ROOT, RosSession
 SHARED = ROOT.parent / "shared"
 
 
-@pytest.hookimpl(tryfirst=True)
-def pytest_collection_modifyitems(config, items):
-    """With pytest-xdist's ``--dist loadgroup`` (``make test``) each module runs on one worker, so its
-    module-scoped fixtures (a recorded session, a launched intersection computer) start once; a
-    module marked ``xdist_group(...)`` joins that group instead (the live SIL sessions)."""
-    for item in items:
-        if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+def _xdist_group_of(path: Path):
+    """The ``pytest.mark.xdist_group("...")`` a test module declares in its source, or None."""
+    try:
+        found = re.search(r"xdist_group\(\"([^\"]+)\"\)", path.read_text())
+    except OSError:
+        return None
+    return found.group(1) if found else None
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """Under pytest-xdist (``make test``: ``-n 2``) a module runs whole on one worker, so its
+    module-scoped fixtures (a recorded session, a launched intersection computer) start once, and
+    the modules marked ``xdist_group("live_sil")`` (closed-loop sessions with cameras at x1) run one
+    after another on one worker. xdist's own ``--dist loadgroup`` cannot do this with pytest 9: it
+    renames ``item._nodeid``, which pytest 9 no longer reads. The controller never collects, so the
+    group is read from the module's source."""
+    from xdist.scheduler import LoadScopeScheduling
+
+    groups = {}
+
+    class ModuleOrGroupScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid):
+            module = nodeid.split("::", 1)[0]
+            if module not in groups:
+                groups[module] = _xdist_group_of(Path(config.rootpath) / module) or module
+            return groups[module]
+
+    return ModuleOrGroupScheduling(config, log)
 
 
 @pytest.fixture(scope="session")

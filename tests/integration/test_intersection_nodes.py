@@ -79,7 +79,13 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
     not_warned = TopicProbe("/far/intersection_warning", IntersectionWarning)
     echoes = [(intersection.popen(["rostopic", "echo", "-n", "1", topic], name="echo"), expected) for topic, expected in
               (("/waiting/intersection_warning", "active: True"), ("/intersection/I0/failure_estimates", "window_length: 20"))]
-    time.sleep(3.0)   # discovery of the new mocap topics (every 2 s)
+    # the detector discovers new mocap topics every 2 s: start once it (and the probes) are connected
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and not (all(p.get_num_connections() > 0 for p in pubs.values())
+                                               and estimates.sub.get_num_connections() > 0):
+        time.sleep(0.1)
+    assert all(p.get_num_connections() > 0 for p in pubs.values()), "the detector never subscribed to the poses"
+    time.sleep(0.5)
     t0 = rospy.get_time()
     first_estimate = None
     for k in range(1400):   # 14 s at 100 Hz

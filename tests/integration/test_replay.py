@@ -25,7 +25,8 @@ MODEL, L, RATE_HZ, MAX_GAP_S = "lstm", 20, 2.0, 0.5     # the failure_detector d
 SESSION_S = 40.0          # sim seconds recorded
 PROB_TOL = 1e-4           # FailureEstimate.probability is float32 (~6e-8 at 0.5); batching is not bit-exact
 MIN_COVERAGE = 0.9        # share of offline windows the replay must reproduce
-PLAY_RATE = 2             # rosbag play -r: the detector runs on the replayed /clock, so the rate is free
+PLAY_RATE = 1             # rosbag play -r; at 2 a loaded machine's detector fell behind the 400 poses/s
+                          # (dropped poses, other windows): replayed as recorded
 
 
 def grid_index(t: float) -> int:
