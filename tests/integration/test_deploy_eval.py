@@ -12,6 +12,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.xdist_group("live_s
 
 def test_short_deploy_eval(tmp_path):
     out = subprocess.run(["minicity", "deploy-eval", "--models", "lstm", "--modes", "speeding", "--minutes", "0.75",
+                          "--map", "minicity",
                           "--out", str(tmp_path), "--json", str(tmp_path / "deploy.json"),
                           "--markdown", str(tmp_path / "deploy.md"), "--plots", str(tmp_path / "plots")],
                          capture_output=True, text=True, timeout=400)

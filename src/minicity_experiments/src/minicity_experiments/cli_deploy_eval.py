@@ -32,9 +32,11 @@ def add_arguments(parser):
     parser.add_argument("--minutes", type=float, default=3.0, help="sim minutes per session (paper: 3)")
     parser.add_argument("--rtf", type=float, default=1.0, help="sim seconds per wall second (default 1)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--map", default="minicity")
-    parser.add_argument("--cars", type=int, default=2,
-                        help="cars per session: car1 nominal, car2 in the mode, the rest nominal (default 2)")
+    parser.add_argument("--map", default="city", help="map name or yaml path (default city; the paper's "
+                        "two-car figure-eight sessions: minicity)")
+    parser.add_argument("--cars", type=int, default=None,
+                        help="cars per session: car1 nominal, car2 in the mode, the rest nominal "
+                             "(default 4 on the city, 2 on the figure-eight minicity)")
     parser.add_argument("--out", default=None, help="directory for bags, plots and tables (default: temp dir)")
     parser.add_argument("--json", default=None)
     parser.add_argument("--markdown", default=None)
@@ -56,6 +58,8 @@ def run(args) -> int:
     bad = [m for m in modes if m not in FAILURE_MODES]
     if bad:
         raise SystemExit(f"minicity deploy-eval: {bad} are not failure modes ({', '.join(FAILURE_MODES)})")
+    if args.cars is None:
+        args.cars = 2 if args.map == "minicity" else 4
     if args.cars < 2:
         raise SystemExit(f"minicity deploy-eval: --cars must be >= 2 (car1 nominal, car2 failing), got {args.cars}")
     try:

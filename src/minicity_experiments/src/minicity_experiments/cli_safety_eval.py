@@ -41,7 +41,9 @@ from pathlib import Path
 import numpy as np
 
 NOMINAL_NAME, FAILING_NAME = "carA", "carB"
-DEFAULT_MAP = "minicity"
+FIGURE_EIGHT_MAP = "minicity"   # the two-car crossing (CrossingScenario) of the README's first table
+CITY_MAP = "city"               # the default: the red-light scenario (SignalCrossingScenario)
+CITY_DEFAULT_CARS = 4
 DEFAULT_DURATION_S = 60.0
 CITY_DURATION_S = 90.0       # the scenario aims at a green starting up to 60 s into the session
 DEFAULT_NEAR_MISS_M = 0.15
@@ -147,7 +149,7 @@ def session_seed(seed: int, mode: str, run: int) -> int:
 _DETECTORS: dict = {}
 
 
-def _detector(spec, map_name: str = DEFAULT_MAP):
+def _detector(spec, map_name: str = FIGURE_EIGHT_MAP):
     """The detector of ``spec`` (loaded once per worker and map); a lane-frame network computes its
     features on ``map_name``, the map the intersection computers run on."""
     if not isinstance(spec, (str, Path)):
@@ -158,7 +160,7 @@ def _detector(spec, map_name: str = DEFAULT_MAP):
         from intersection_manager.intersection_step import load_detector_params
 
         p = load_detector_params()
-        extra = {} if map_name == DEFAULT_MAP else {"map_name": str(map_name)}
+        extra = {} if map_name == FIGURE_EIGHT_MAP else {"map_name": str(map_name)}
         _DETECTORS[key] = load_detector(key[0], expected_L=p.L, expected_rate_hz=p.rate_hz, **extra)
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(1)   # one core per worker; tiny batches anyway
@@ -170,12 +172,12 @@ def run_session(job: dict) -> dict:
     from minicity_experiments.batch_city import BatchCity
 
     wall0 = time.perf_counter()
-    map_name = job.get("map", DEFAULT_MAP)
+    map_name = job.get("map", FIGURE_EIGHT_MAP)
     names = car_names(job.get("cars", 2))
     cars = [(nm, job["mode"] if nm == FAILING_NAME else "nominal") for nm in names]
     extra = {}
     scenario = job.get("scenario")
-    if map_name != DEFAULT_MAP:
+    if map_name != FIGURE_EIGHT_MAP:
         from minicity_common.map import load_map
         from minicity_experiments.signal_crossing import SignalCrossingScenario
 
@@ -189,7 +191,7 @@ def run_session(job: dict) -> dict:
     res = city.run(job["duration_s"], stop_when="unsafe_passed", settle_s=job.get("settle_s", 3.0))
     out = {k: job[k] for k in ("mode", "run", "warnings", "session_seed")}
     out.update(session_outcome(res, near_miss_m=job["near_miss_m"]))
-    if map_name != DEFAULT_MAP:
+    if map_name != FIGURE_EIGHT_MAP:
         out.update(city_outcome(res, city.map))
     out["scenario"] = res.scenario
     out["wall_s"] = round(time.perf_counter() - wall0, 3)
@@ -268,7 +270,7 @@ def _summarize(sessions: list, seed: int) -> dict:
 
 def safety_eval(runs: int, modes=None, detector="lstm", seed: int = 0, workers: int | None = None,
                 duration_s: float | None = None, near_miss_m: float = DEFAULT_NEAR_MISS_M,
-                detector_params=None, scenario=None, progress: bool = False, map_name: str = DEFAULT_MAP,
+                detector_params=None, scenario=None, progress: bool = False, map_name: str = FIGURE_EIGHT_MAP,
                 cars: int = 2) -> dict:
     """Run ``runs`` paired (warnings off / on) sessions per mode; returns the report dict.
 
@@ -294,10 +296,10 @@ def safety_eval(runs: int, modes=None, detector="lstm", seed: int = 0, workers: 
     except (OSError, ValueError) as exc:
         raise ValueError(f"--map: {exc}") from None
     car_names(int(cars))
-    if map_name == DEFAULT_MAP and int(cars) != 2:
+    if map_name == FIGURE_EIGHT_MAP and int(cars) != 2:
         raise ValueError(f"--cars: the figure-eight crossing has two cars (car A, car B), got {cars!r}")
     if duration_s is None:
-        duration_s = DEFAULT_DURATION_S if map_name == DEFAULT_MAP else CITY_DURATION_S
+        duration_s = DEFAULT_DURATION_S if map_name == FIGURE_EIGHT_MAP else CITY_DURATION_S
     if not (duration_s > 0):
         raise ValueError(f"--duration must be > 0 s, got {duration_s!r}")
     if isinstance(detector, (str, Path)):
@@ -356,7 +358,7 @@ def _fmt_rate(k, n, ci):
 
 def markdown_table(report: dict) -> str:
     """The safety table: one row per mode and one for all modes pooled."""
-    if report.get("map", DEFAULT_MAP) != DEFAULT_MAP:
+    if report.get("map", FIGURE_EIGHT_MAP) != FIGURE_EIGHT_MAP:
         return _city_markdown_table(report)
     lines = [f"Safety evaluation: detector `{report['detector']}`, {report['runs_per_mode']} paired runs per mode "
              f"(warnings off / on), seed {report['seed']}; collision = car B (failing) touches car A at the box; "
@@ -441,11 +443,11 @@ def add_arguments(parser):
     parser.add_argument("--duration", type=float, default=None,
                         help=f"time limit of one session, sim s (default {DEFAULT_DURATION_S:g} on the figure-eight, "
                              f"{CITY_DURATION_S:g} on a city)")
-    parser.add_argument("--map", default=DEFAULT_MAP,
-                        help=f"map name (default {DEFAULT_MAP}: the two-car figure-eight crossing; a map with "
-                             "signalized intersections, e.g. city: the red-light scenario with --cars cars)")
-    parser.add_argument("--cars", type=int, default=2,
-                        help="cars per session (default 2; the figure-eight takes exactly 2)")
+    parser.add_argument("--map", default=CITY_MAP,
+                        help=f"map name (default {CITY_MAP}: a map with signalized intersections, the red-light "
+                             f"scenario with --cars cars; {FIGURE_EIGHT_MAP}: the two-car figure-eight crossing)")
+    parser.add_argument("--cars", type=int, default=None,
+                        help="cars per session (default 4 on a city; the figure-eight takes exactly 2)")
     parser.add_argument("--near-miss-m", type=float, default=DEFAULT_NEAR_MISS_M,
                         help=f"near-miss footprint distance, m (default {DEFAULT_NEAR_MISS_M})")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
@@ -457,7 +459,9 @@ def add_arguments(parser):
 def run(args) -> int:
     try:
         report = safety_eval(args.runs, args.modes, args.detector, args.seed, args.workers, args.duration,
-                             args.near_miss_m, progress=not args.no_progress, map_name=args.map, cars=args.cars)
+                             args.near_miss_m, progress=not args.no_progress, map_name=args.map,
+                             cars=args.cars if args.cars is not None
+                             else (2 if args.map == FIGURE_EIGHT_MAP else CITY_DEFAULT_CARS))
     except (ValueError, OSError) as exc:
         print(f"minicity safety-eval: {exc}", file=sys.stderr)
         return 2
