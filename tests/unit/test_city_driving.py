@@ -45,6 +45,26 @@ def test_red_holds_before_the_line_and_green_releases(city):
     assert drive.red_crossings(0) == []
 
 
+
+def test_a_car_held_at_the_line_on_green_obeys_the_red_that_follows(city):
+    """Green at the line, but something else holds the car there (a warning: the mux stops it) until
+    the light is red: the green did not commit it, so it waits for the next green."""
+    drive = CityDrive(city, [{"lane": EAST_APPROACH, "s": 3.0, "route": STRAIGHT}],
+                      light=lambda t, iid, arm: ApproachLight(RED, 1.0, t))
+    drive.run(25.0)                                   # stopped at the line on red
+    at_line = tuple(float(v) for v in drive.poses[-1][0])
+    planner = pl.Planner(city, drive.planners[0].params, np.random.default_rng(0), route=list(STRAIGHT))
+    for k in range(20):                               # 1 s standing at the line on green (held)
+        plan = planner.plan(30.0 + 0.05 * k, at_line, measured_speed=0.0, light=ApproachLight(GREEN, 5.0, 30.0))
+        assert plan.desired_speed > 0.0               # the planner would go
+    plan = planner.plan(31.0, at_line, measured_speed=0.0, light=ApproachLight(RED, 30.0, 31.0))
+    assert plan.desired_speed == 0.0 and plan.stop_reason == pl.RED_LIGHT
+    # once it rolls over the line on green it is committed: a yellow then does not stop it in the box
+    moving = CityDrive(city, [{"lane": EAST_APPROACH, "s": 3.0, "route": STRAIGHT}],
+                       light=lambda t, iid, arm: ApproachLight(GREEN, 5.0, t))
+    moving.run(60.0)
+    assert moving.red_crossings(0) == [] and line_distances(moving, approach(city))[-1] < -2.0
+
 def _yellow_at(front_before_line_m, city):
     """Green until the car's front is ``front_before_line_m`` before the line, then yellow 3 s, red."""
     ap = approach(city)

@@ -898,7 +898,10 @@ class Planner:
             if not hold and self._exit_blocked(approach_lane, to_stop_point, pose, cars_bl):
                 hold = EXIT_BLOCKED
             if not hold:
-                state["committed"] = to_stop_point <= p.stop_tolerance or state["yellow"] == "go"
+                # a green commits the car only once it rolls over the line: held there by something
+                # else (a warning stops it through the mux), it must see the red that follows
+                state["committed"] = ((to_stop_point <= p.stop_tolerance and v_now > p.min_speed)
+                                      or state["yellow"] == "go")
             return hold
         if permission is True:
             if self._exit_blocked(approach_lane, to_stop_point, pose, cars_bl):
