@@ -73,7 +73,8 @@ def test_rosbag_play_matches_offline_evaluation(recorded_session, ros, rospy_nod
     probe = TopicProbe(topic, FailureEstimate, keep=100000)
     assert ros.run(["rosparam", "set", "/use_sim_time", "true"]).returncode == 0
     ros_procs.rosrun("intersection_manager", "failure_detector", "__name:=replay_detector", f"_model:={MODEL}",
-                     "_vehicles:=[car1,car2]", "_send_warnings:=false", f"_estimates_topic:={topic}")
+                     "_vehicles:=[car1,car2]", "_send_warnings:=false", f"_estimates_topic:={topic}",
+                     "_map_name:=minicity", "_intersection_id:=I0")     # the recorded figure-eight, not the default city
     ros.wait_for_topic(topic, timeout=60)
     # the bag also holds the live session's /intersection/I0/failure_estimates: only the mocap is replayed
     mocap = [f"/vrpn_client_node/{car}/pose" for car, _ in CARS]
