@@ -54,7 +54,7 @@ class LiveStatus:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--failure", default=os.environ.get("DEMO_FAILURE", "periodic"), help="car2's failure mode")
-    parser.add_argument("--seconds", type=float, default=float(os.environ.get("DEMO_SECONDS", 60)))
+    parser.add_argument("--seconds", type=float, default=float(os.environ.get("DEMO_SECONDS", 120)))
     parser.add_argument("--model", default=os.environ.get("DEMO_MODEL", "gru"))
     parser.add_argument("--map", default=os.environ.get("DEMO_MAP", "city"), help="map name or yaml path (figure-eight: minicity)")
     parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
