@@ -11,6 +11,7 @@
   <arg name="map" default="city" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
   <arg name="route_mode" default="mission" doc="the cars' route mode (car.launch): mission | scripted | random"/>
   <arg name="use_sim_time" default="false"/>
+  <arg name="lockstep" default="false" doc="with use_sim_time: the clock waits for lagging cars (sil.launch)"/>
   <arg name="real_time_factor" default="1.0"/>
   <arg name="clock_rate" default="100" doc="Hz of /clock on sim time"/>
   <arg name="seed" default="0"/>
@@ -35,6 +36,7 @@
     <arg name="camera" value="$(arg camera)"/>
     <arg name="camera_rate" value="$(arg camera_rate)"/>
     <arg name="intrinsics" value="$(arg camera_intrinsics)"/>
+    <arg name="lockstep" value="$(arg lockstep)"/>
   </include>
   <include file="$(dirname)/sil_cars.launch">
     <arg name="cars" value="$(arg cars)"/>

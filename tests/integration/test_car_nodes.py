@@ -136,8 +136,11 @@ def test_lane_detector_node_on_rendered_and_bad_frames(car):
     def frame(data, encoding="bgr8", w=640, h=480, ch=3):
         return Image(width=w, height=h, encoding=encoding, step=w * ch, data=data)
     echo = car.popen(["rostopic", "echo", "-n", "1", f"{NS}/lane_lines"], name="echo-lanes")
-    stream(pub, lambda: frame(img.tobytes()), 1.0, hz=10)
-    echo.wait(10)
+    # frames until the real rostopic (seconds to start on a loaded machine) has printed one detection
+    deadline = time.time() + 30.0
+    while echo.poll() is None and time.time() < deadline:
+        stream(pub, lambda: frame(img.tobytes()), 0.5, hz=10)
+    assert echo.poll() == 0, "rostopic echo printed no lane_lines within 30 s"
     from pathlib import Path
     assert 'role: "center"' in Path(echo.log_path).read_text()
     good = lines.msgs[-1]
@@ -154,9 +157,14 @@ def test_lane_detector_node_on_rendered_and_bad_frames(car):
 
 
 # ---- issue 14 hole 4: the mux's limits, no reverse, stale stamps (through the real command_mux) ----
-def _outputs_while(pub, msg_fn, seconds, out, hz=50.0):
+def _outputs_while(pub, msg_fn, seconds, out, hz=50.0, until=None, timeout=10.0):
+    """Stream for ``seconds``, then on until ``until(last output)`` holds (at most ``timeout`` s): on a
+    loaded machine the node's outputs arrive later, and the limits are checked on their stamps."""
     n0 = out.total
     stream(pub, msg_fn, seconds, hz)
+    deadline = time.time() + timeout
+    while until is not None and not until(out.msgs[-1]) and time.time() < deadline:
+        stream(pub, msg_fn, 0.1, hz)
     return out.msgs[n0 - out.total:]
 
 
@@ -167,7 +175,8 @@ def test_mux_applies_rate_limits_and_never_reverses(car):
     safety = rospy.Publisher(f"{NS}/safety/cmd", AckermannDriveStamped, queue_size=1)
     time.sleep(1.5)                                        # past any watchdog hold: output at rest
     assert out.msgs[-1].drive.speed == 0.0
-    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.42, 1.2), 1.5, out)
+    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.42, 1.2), 1.5, out,
+                          until=lambda m: m.drive.speed == pytest.approx(1.2) and m.drive.steering_angle == pytest.approx(0.42))
     t = np.array([m.header.stamp.to_sec() for m in msgs])
     speed = np.array([m.drive.speed for m in msgs])
     steer = np.array([m.drive.steering_angle for m in msgs])
@@ -179,7 +188,8 @@ def test_mux_applies_rate_limits_and_never_reverses(car):
     ramp = speed[(speed > 0.0) & (speed < 1.2)]
     assert len(ramp) >= int(1.2 / limits.max_acceleration * 50) - 5     # ~0.6 s of ramp at 50 Hz
     # slowing down to 0.2 m/s follows max_deceleration
-    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.0, 0.2), 1.0, out)
+    msgs = _outputs_while(auto, lambda: ackermann(rospy.Time.now(), 0.0, 0.2), 1.0, out,
+                          until=lambda m: m.drive.speed == pytest.approx(0.2))
     speed = np.array([m.drive.speed for m in msgs])
     t = np.array([m.header.stamp.to_sec() for m in msgs])
     assert speed[-1] == pytest.approx(0.2) and np.any((speed > 0.25) & (speed < 1.15))

@@ -88,8 +88,10 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
     time.sleep(0.5)
     t0 = rospy.get_time()
     first_estimate = None
-    for k in range(1400):   # 14 s at 100 Hz
+    for k in range(1400):   # 14 s at 100 Hz, stamped when sent (as a mocap frame), catching up when late
         t = t0 + 0.01 * k
+        while rospy.get_time() < t:
+            time.sleep(0.002)
         stamp = rospy.Time.from_sec(t)
         pubs["fast"].publish(pose_stamped(stamp, -3.5 + 0.5 * 0.01 * k, -2.0, 0.0))
         pubs["waiting"].publish(pose_stamped(stamp, *waiting))
@@ -97,7 +99,6 @@ def test_warnings_reach_only_cars_in_entrance_zones(intersection):
         pubs["far"].publish(pose_stamped(stamp, far[0], y, far[2]))
         if first_estimate is None and estimates.total:
             first_estimate = 0.01 * k
-        time.sleep(0.01)
     time.sleep(1.0)
     # no estimate before L = 20 poses at 2 Hz (9.5 s of poses)
     assert first_estimate is not None and first_estimate >= 9.4

@@ -139,5 +139,7 @@ def test_minicity_sil_runs_every_intersection_computer_of_the_city():
         assert wanted <= nodes, sorted(wanted - nodes)
         for i in ("I1", "I2", "I3"):
             session.wait_for_topic(f"/intersection/{i}/signal_state", timeout=30)
+        time.sleep(3.0)   # every detector sees every car's poses, most of them out of its range
+        assert session.callback_errors() == []
     finally:
         session.close()

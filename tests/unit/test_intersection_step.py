@@ -129,3 +129,57 @@ def test_node_parameters_documented_in_the_yaml_and_refused_when_unknown(tmp_pat
     bad.write_text("signal_rate: 0\n")
     with pytest.raises(ValueError, match=r"rm.yaml.*signal_rate"):
         load_params_yaml(ReservationNodeParams, bad)
+
+
+@pytest.mark.parametrize("map_name", ["minicity", "city"])
+def test_the_per_pose_watch_radius_test_agrees_with_the_box_test(map_name):
+    """near_box_point (called for every mocap pose) decides as near_box does, around every box,
+    except within the boundary sampling tolerance of near_box itself."""
+    from intersection_manager.online import BOX_SAMPLE_M
+    from minicity_common.map import points_in_polygon
+    city = load_map(map_name)
+    rng = np.random.default_rng(0)
+    for iid, node in city.intersections.items():
+        step = DetectorStep.from_params(StubDetector(), load_detector_params(
+            watch_radius_m=2.0, intersection_id=iid, map_name=map_name), ("a",), city)
+        centre = node.box.mean(axis=0)
+        pts = centre + rng.uniform(-6.0, 6.0, size=(3000, 2))
+        fast = np.array([step.online.near_box_point(x, y, 2.0) for x, y in pts])
+        exact = step.online.near_box(pts, 2.0)
+        ring = np.vstack([node.box, node.box[:1]])
+        # true distance to the box (0 inside), to tell the tolerance band
+        seg_a, seg_b = ring[:-1], ring[1:]
+        ab = seg_b - seg_a
+        tt = np.clip(np.einsum("nij,ij->ni", pts[:, None, :] - seg_a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+        dist = np.linalg.norm(pts[:, None, :] - (seg_a + tt[..., None] * ab), axis=2).min(axis=1)
+        dist[points_in_polygon(pts, node.box)] = 0.0
+        clear = np.abs(dist - 2.0) > BOX_SAMPLE_M
+        assert np.array_equal(fast[clear], exact[clear]), iid
+        assert np.array_equal(fast[clear], dist[clear] <= 2.0), iid
+        assert fast.any() and not fast.all()
+
+
+def test_a_pose_out_of_the_watch_radius_is_not_bad_data(city):
+    step = make_step(watch_radius_m=2.0)
+    far = step.add_pose(MocapPose.from_yaw("a", 1.0, 40.0, 40.0, 0.0), now=1.0)
+    assert not far.accepted and far.reason == "out_of_range" and not far.bad
+    nan = step.add_pose(MocapPose.from_yaw("a", 1.1, float("nan"), 0.0, 0.0), now=1.1)
+    assert not nan.accepted and nan.bad
+    stranger = step.add_pose(MocapPose.from_yaw("z", 1.0, 0.0, 0.0, 0.0), now=1.0)
+    assert not stranger.accepted and not stranger.bad
+
+
+def test_a_detector_behind_the_mocap_is_not_ready():
+    """Every pose of b arrives more than max_age_s late (the detector's computer is overloaded): b is
+    seen but has no window, so the heartbeat says not ready instead of 'every current car has a
+    window' holding vacuously; once b's poses are on time again and fill its window, it is ready."""
+    step = make_step()
+    feed(step, 0.0, 11.0, {"a": 0.0})
+    assert step.status(11.0).ready and step.status(11.0).current == ("a",)
+    for t in np.arange(11.0, 13.0, 0.05):
+        step.add_pose(MocapPose.from_yaw("a", float(t), 0.3 * float(t), 0.0, 0.0), now=float(t))
+        assert step.add_pose(MocapPose.from_yaw("b", float(t) - 3.0, 0.0, 1.0, 0.0), now=float(t)).reason == "too_old"
+    st = step.status(13.0)
+    assert not st.ready and "b" in st.current and "b" not in st.windowed
+    feed(step, 13.0, 25.0, {"a": 0.0, "b": 1.0})
+    assert step.status(25.0).ready

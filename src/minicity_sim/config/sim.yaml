@@ -13,3 +13,8 @@ perception:              # the lidar stand-in: other cars a car's own sensors se
   fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)
   rate: 10.0             # Hz, publication rate of perceived_cars (default 10)
 duration: 0.0            # s of sim time after which the simulator exits (default 0 = run forever)
+lockstep:                # sim time only: hold the clock while a car's stamped output lags (minicity_sim.lockstep)
+  enabled: false         # default false (the clock keeps its pace; sil.launch lockstep:=true, the tests and evaluations turn it on)
+  max_lag_s: 0.2         # s of sim time a car's output may lag the clock before the clock waits (default 0.2)
+  max_wait_s: 1.0        # s of wall time the clock waits for one silent topic before going on without it (default 1.0)
+  topics: [lane_lines, autonomy/cmd_raw]   # per-car topics (header stamp first) waited for (default these two)

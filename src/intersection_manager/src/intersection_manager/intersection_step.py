@@ -165,6 +165,11 @@ class PoseVerdict:
     new_sample: bool = False     # the vehicle's 2 Hz window advanced: time to tick
     reason: str = ""             # why it was dropped ("" when accepted)
 
+    @property
+    def bad(self) -> bool:
+        """Dropped as bad data (worth a log line), not just another intersection's car."""
+        return not self.accepted and self.reason not in ("out_of_range", "not_watched")
+
 
 @dataclass
 class DetectorOutput:
@@ -180,11 +185,13 @@ class DetectorOutput:
 
 @dataclass
 class DetectorStatus:
-    """The detector's heartbeat: ready iff every vehicle currently seen has a full window."""
+    """The detector's heartbeat: ready iff every vehicle currently seen has a full window. A car
+    whose poses this detector drops as too old (the detector is behind the mocap: a loaded
+    computer) is seen but has no window: the detector is blind to it, so not ready."""
 
     ready: bool
     watched: tuple
-    current: tuple          # vehicles with a pose within stale_s of now
+    current: tuple          # vehicles with a pose (accepted, or dropped as too old) within stale_s of now
     windowed: tuple         # of those, the ones with a full window
     dropped: dict           # vehicle -> {reason: count}
 
@@ -206,6 +213,7 @@ class DetectorStep:
         self._samples: dict[str, int] = {}
         self.ignored: dict[str, int] = {}     # poses of vehicles outside the list, by vehicle
         self.out_of_range: dict[str, int] = {}   # poses farther than watch_radius_m from the box, by vehicle
+        self._behind: dict[str, float] = {}       # vehicle -> now of its last pose dropped as too old
 
     @classmethod
     def from_params(cls, detector, params: OnlineDetectorParams, vehicles, city_map=None) -> "DetectorStep":
@@ -237,7 +245,7 @@ class DetectorStep:
         if reason:
             self.online.track(vid).buffer.dropped[reason] += 1
             return PoseVerdict(False, reason=reason)
-        if self.watch_radius_m > 0 and not self.online.near_box([[pose.x, pose.y]], self.watch_radius_m)[0]:
+        if self.watch_radius_m > 0 and not self.online.near_box_point(pose.x, pose.y, self.watch_radius_m):
             # another intersection's car: not an error, so not counted as a drop of a bad pose
             self.out_of_range[vid] = self.out_of_range.get(vid, 0) + 1
             return PoseVerdict(False, reason="out_of_range")
@@ -245,7 +253,10 @@ class DetectorStep:
         before = self.online.track(vid).buffer.dropped.copy()
         if not self.online.push(vid, pose.stamp, pose.x, pose.y, yaw, now=now):
             grown = self.online.track(vid).buffer.dropped - before
-            return PoseVerdict(False, reason=next(iter(grown), "dropped"))
+            reason = next(iter(grown), "dropped")
+            if reason == "too_old":
+                self._behind[vid] = now
+            return PoseVerdict(False, reason=reason)
         n = self.online.buffer(vid).n_samples
         new = n != self._samples.get(vid)
         self._samples[vid] = n
@@ -263,9 +274,10 @@ class DetectorStep:
         current, windowed = [], []
         for vid in self.online.vehicles:
             track = self.online.track(vid)
-            if track.last_t is not None and now - track.last_t <= stale:
+            fresh = track.last_t is not None and now - track.last_t <= stale
+            if fresh or now - self._behind.get(vid, -math.inf) <= stale:
                 current.append(vid)
-                if track.buffer.ready:
+                if fresh and track.buffer.ready:
                     windowed.append(vid)
         dropped = {vid: dict(s["dropped"]) for vid, s in self.online.stats().items() if s["dropped"]}
         return DetectorStatus(len(windowed) == len(current), self.vehicles, tuple(current), tuple(windowed), dropped)

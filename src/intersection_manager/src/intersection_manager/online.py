@@ -184,6 +184,7 @@ class OnlineDetector:
         self._flags: dict[str, _Flag] = {}
         self._warned: set = set()
         self._box_index = None
+        self._box_circle = None
         self.n_inference_calls = 0
 
     @classmethod
@@ -334,6 +335,30 @@ class OnlineDetector:
         if np.any(cand):
             out[cand] = points_in_polygon(xy[cand], box)
         return out
+
+    def near_box_point(self, x: float, y: float, margin_m: float) -> bool:
+        """near_box for one point, for every mocap pose: a point beyond the circle around the box
+        plus the margin, or within the disc inside the box plus the margin, is decided without
+        numpy (most poses, in a city of several intersections); the rest go to near_box."""
+        if self.intersection_id is not None:
+            if self._box_circle is None:
+                box = self.city_map.intersections[self.intersection_id].box
+                cx, cy = (float(v) for v in box.mean(axis=0))
+                r_out = float(np.hypot(box[:, 0] - cx, box[:, 1] - cy).max())
+                inside = bool(points_in_polygon(np.array([[cx, cy]]), box)[0])
+                r_in = max(self._boundary_distance(cx, cy) - BOX_SAMPLE_M, 0.0) if inside else -1.0
+                self._box_circle = (cx, cy, r_out, r_in)
+            cx, cy, r_out, r_in = self._box_circle
+            d = math.hypot(x - cx, y - cy)
+            if d > r_out + margin_m:
+                return False
+            if d <= r_in + margin_m:
+                return True
+        return bool(self.near_box([[x, y]], margin_m)[0])
+
+    def _boundary_distance(self, x: float, y: float) -> float:
+        self.near_box([[x, y]], 0.0)    # builds the boundary index
+        return float(self._box_index[1].query([x, y])[0])
 
     def _frozen(self, estimate) -> str:
         """Estimates the models were never trained on neither raise nor clear a flag: windows of a

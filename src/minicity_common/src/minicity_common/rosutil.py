@@ -100,3 +100,15 @@ def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0, bef
                 os._exit(3)
 
     threading.Thread(target=watch, name="master-watch", daemon=True).start()
+
+
+def one_numeric_thread() -> None:
+    """Run OpenCV's and torch's kernels (when loaded) on the calling thread only. A node handles
+    small images and batches many times a second beside a dozen other nodes on the same cores:
+    thread pools there cost more CPU than they save (measured: lane detection on a 320x240 frame
+    2.5 ms of CPU per frame on one thread, 3.3 ms with OpenCV's default pool)."""
+    import sys
+    if "cv2" in sys.modules:
+        sys.modules["cv2"].setNumThreads(1)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)

@@ -32,20 +32,48 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _process_tree(pid: int) -> list:
+    """[(pid, start time)] of ``pid``'s descendants: roslaunch puts each node in a session of its
+    own, so signalling roslaunch's process group does not reach them."""
+    out, todo = [], [pid]
+    while todo:
+        children = subprocess.run(["pgrep", "-P", str(todo.pop())], capture_output=True, text=True).stdout.split()
+        for child in map(int, children):
+            out.append((child, _start_time(child)))
+            todo.append(child)
+    return out
+
+
+def _start_time(pid: int):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
 def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
-    """SIGINT the process group (roslaunch shuts its nodes down cleanly), then SIGKILL it."""
+    """SIGINT the process group (roslaunch shuts its nodes down cleanly), then SIGTERM, SIGKILL;
+    then SIGKILL whatever the process had started and is still running (a roslaunch killed while
+    its nodes took long to stop leaves them orphaned otherwise)."""
     if proc.poll() is not None:
         return
+    tree = _process_tree(proc.pid)
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
         try:
             os.killpg(proc.pid, sig)
         except ProcessLookupError:
-            return
+            break
         try:
             proc.wait(wait)
-            return
+            break
         except subprocess.TimeoutExpired:
             continue
+    for pid, started in tree:
+        if started is not None and _start_time(pid) == started:   # the same process, not a reused pid
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 class RosSession:
@@ -125,6 +153,18 @@ class RosSession:
                 tail = Path(p.log_path).read_text(errors="replace")[-3000:]
                 raise RuntimeError(f"{p.args} exited with {p.returncode}:\n{tail}")
 
+    def callback_errors(self) -> list:
+        """Lines where a node's callback raised (rospy logs "bad callback" and goes on): a node that
+        keeps serving is not a node without bugs."""
+        found = []
+        for p in self.procs:
+            try:
+                text = Path(p.log_path).read_text(errors="replace")
+            except OSError:
+                continue
+            found += [f"{Path(p.log_path).name}: {line.strip()}" for line in text.splitlines() if "bad callback" in line]
+        return found
+
     def log_tail(self, n=4000) -> str:
         parts = []
         for p in self.procs:
@@ -156,12 +196,7 @@ class RosSession:
     def crash(self, proc: subprocess.Popen) -> None:
         """SIGKILL a process and every process it started (roslaunch puts each node in a session of
         its own, so the process group alone is not enough), as a crash or power loss would."""
-        victims, todo = [], [proc.pid]
-        while todo:
-            pid = todo.pop()
-            victims.append(pid)
-            out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
-            todo += [int(c) for c in out.stdout.split()]
+        victims = [proc.pid] + [pid for pid, _ in _process_tree(proc.pid)]
         for pid in reversed(victims):
             try:
                 os.kill(pid, signal.SIGKILL)
@@ -213,7 +248,7 @@ class TopicProbe:
 
 def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="city", camera=True,
                     intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15,
-                    route_mode="mission") -> list:
+                    route_mode="mission", lockstep=True) -> list:
     """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
@@ -226,6 +261,9 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
     ``{"watch_radius_m": 0}``: every car everywhere).
     ``progress``: optional callable(session) called about once per wall second while it runs.
     ``route_mode``: the cars' planner route mode (car.launch): mission, scripted or random.
+    ``lockstep``: the simulator holds the clock while a car's lane detection or autonomy lags it
+    (minicity_sim.lockstep), so a loaded computer slows the session instead of changing it; the
+    sim logs the real-time factor achieved.
     """
     bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
     bag_prefix.parent.mkdir(parents=True, exist_ok=True)
@@ -257,7 +295,8 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
             session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
         sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",
                              map=map_name, use_sim_time="true", real_time_factor=rtf, seed=seed,
-                             duration=duration_s, camera=str(bool(camera)).lower(), camera_rate=camera_rate)
+                             duration=duration_s, camera=str(bool(camera)).lower(), camera_rate=camera_rate,
+                             lockstep=str(bool(lockstep)).lower())
         deadline = time.monotonic() + (timeout_s or 60 + 3 * duration_s / max(rtf, 0.1))
         while sil.poll() is None:
             if time.monotonic() > deadline:
@@ -267,6 +306,9 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
             time.sleep(1.0)
         if sil.returncode not in (0,):
             raise RuntimeError(f"sil.launch exited with {sil.returncode}:\n{Path(sil.log_path).read_text()[-3000:]}")
+        errors = session.callback_errors()
+        if errors:
+            raise RuntimeError(f"{len(errors)} callbacks raised during the session, first: {errors[:3]}; logs in {session.tmp}")
         time.sleep(1.0)
         session.stop(recorder)
         bags = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag"))

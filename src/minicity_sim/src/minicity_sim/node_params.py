@@ -11,6 +11,7 @@ from minicity_common.params import ParameterError, require_finite
 from minicity_sim.camera import RenderParams
 from minicity_sim.mocap import MocapParams
 from minicity_sim.vehicle import VehicleParams
+from minicity_sim.lockstep import LockstepParams
 
 
 def car_names(cars, origin: str) -> list:
@@ -54,6 +55,7 @@ class SimNodeParams:
     perception: PerceptionParams = field(default_factory=PerceptionParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     mocap: MocapParams = field(default_factory=MocapParams)
+    lockstep: LockstepParams = field(default_factory=LockstepParams)
 
     def validate(self, origin: str = "sim") -> None:
         self.names = car_names(self.cars, origin)
