@@ -216,12 +216,23 @@ def measure_in_subprocess(cars, seconds=SECONDS, map_name="minicity", launch_arg
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def keeps_real_time(s, camera_rate=15.0) -> bool:
+    """Every car's loop keeps its rate at x1: autonomy 20 Hz, lane lines >= 0.9 of the camera's,
+    mocap >= 95 of 100 Hz (the rates, not the ages: this process's own subscriber falls behind
+    first, and its backlog shows in the ages it measures)."""
+    rates = s["min_rates_hz"]
+    return rates["cmd_raw"] >= 19.0 and rates["lane_lines"] >= 0.9 * camera_rate and rates["pose"] >= 95.0
+
+
 def bench():
-    rows = []
-    for cars in (3, 6):
-        r = measure_in_subprocess(cars)
+    rows, kept, ok = [], 0, True
+    for cars in (2, 3, 4, 6):
+        r = measure_in_subprocess(cars, map_name="city")
         s = summary(r)
-        name = f"live SIL x1, {cars} cars (camera + lane detection)"
+        ok = ok and keeps_real_time(s)      # this many and every smaller fleet measured
+        if ok:
+            kept = cars
+        name = f"live SIL city x1, {cars} cars (camera + lane detection, 3 intersection computers)"
         rows += [
             {"benchmark": name, "metric": "autonomy tick period p99 (worst car)", "value": s["tick_period_p99_ms"], "unit": "ms", "target": "< 75 (20 Hz)"},
             {"benchmark": name, "metric": "lane_lines age p99 (worst car)", "value": s["lane_lines_age_p99_ms"], "unit": "ms", "target": ""},
@@ -234,6 +245,8 @@ def bench():
         ]
         rows += [{"benchmark": name, "metric": f"CPU {kind}", "value": value, "unit": "% of a core", "target": ""}
                  for kind, value in _per_node_kind(r["cpu_percent"], cars).items() if value >= 0.5]
+    rows.append({"benchmark": "live SIL city x1", "metric": "largest number of cars measured that keeps real time",
+                 "value": kept, "unit": "cars", "target": ">= 6 (issue 15)"})
     return rows
 
 

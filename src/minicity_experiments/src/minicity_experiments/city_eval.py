@@ -589,6 +589,9 @@ def markdown(result: dict) -> str:
              f"{o['red_light_violations_nominal']}, yellow {o['yellow_violations_nominal']}; road departures "
              f"{o['road_departures_nominal']}; lateral p99 max {100 * (o['lateral_offset_p99_m_max'] or 0):.1f} cm.",
              ""]
+    if result.get("callback_errors"):
+        lines += [f"Node callbacks that raised during the session: {len(result['callback_errors'])}, first: "
+                  f"`{result['callback_errors'][0]}`.", ""]
     for check, why in result.get("not_scored", {}).items():
         lines += [f"Not scored: {check.replace('_', ' ')}: {why}.", ""]
     if "signal_state_rate_hz" in o:

@@ -153,11 +153,16 @@ def run_live_city(args) -> int:
             next_line[0] += 60.0
             print(f"wall {time.perf_counter() - started:6.0f} s", file=sys.stderr, flush=True)
 
+    errors = []
     bags = run_sil_session(cars, config.minutes * 60.0, out / "drive", rtf=config.rtf, seed=config.seed,
                            map_name=config.map_name, camera=config.camera, intersection={"model": model},
-                           progress=progress)
+                           progress=progress, callback_errors=errors)
     wall_s = time.perf_counter() - started
     result = score_bag(bags, city_map, cars, config, run_wall_s=wall_s)
+    result["callback_errors"] = errors
+    if errors:
+        print(f"minicity drive-eval: {len(errors)} node callbacks raised during the session: {errors[:3]}",
+              file=sys.stderr)
     result["bags"] = [recorded_path(b) for b in bags]
     text = markdown(result)
     print(text)

@@ -248,7 +248,7 @@ class TopicProbe:
 
 def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="city", camera=True,
                     intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15,
-                    route_mode="mission", lockstep=True) -> list:
+                    route_mode="mission", lockstep=True, callback_errors=None) -> list:
     """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
@@ -264,6 +264,9 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
     ``lockstep``: the simulator holds the clock while a car's lane detection or autonomy lags it
     (minicity_sim.lockstep), so a loaded computer slows the session instead of changing it; the
     sim logs the real-time factor achieved.
+    ``callback_errors``: None raises after the session if a node's callback raised (the tests); a
+    list collects those log lines instead (the evaluations report them beside their scores).
+    When the session fails, the nodes' logs are kept in ``<bag dir>/ros_logs``.
     """
     bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
     bag_prefix.parent.mkdir(parents=True, exist_ok=True)
@@ -307,8 +310,11 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
         if sil.returncode not in (0,):
             raise RuntimeError(f"sil.launch exited with {sil.returncode}:\n{Path(sil.log_path).read_text()[-3000:]}")
         errors = session.callback_errors()
-        if errors:
-            raise RuntimeError(f"{len(errors)} callbacks raised during the session, first: {errors[:3]}; logs in {session.tmp}")
+        if errors and callback_errors is None:
+            raise RuntimeError(f"{len(errors)} callbacks raised during the session, first: {errors[:3]}; "
+                               f"logs in {bag_prefix.parent / 'ros_logs'}")
+        if callback_errors is not None:
+            callback_errors.extend(errors)
         time.sleep(1.0)
         session.stop(recorder)
         bags = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag"))
@@ -316,5 +322,9 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
         if active or not bags:
             raise RuntimeError(f"rosbag record left {active or 'no bag'}; logs in {session.tmp}")
         return bags
+    except BaseException:
+        shutil.copytree(session.tmp, bag_prefix.parent / "ros_logs", dirs_exist_ok=True,
+                        ignore=shutil.ignore_patterns("*.bag", "*.active"))
+        raise
     finally:
         session.close()
