@@ -125,3 +125,7 @@ def test_endless_mission_keeps_drawing_destinations(city):
     assert len(m.reached) >= 3 and not m.done
     assert [d for _, d in m.reached] == m.destinations[:len(m.reached)]
     assert drive.plans[-1][0].destination == (m.current.lane_id, m.current.s)
+    # a stop without localization still reports the mission's progress (a latched counter that
+    # dropped to 0 during each such stop read as a car that never reached anything)
+    blind = drive.planners[0].plan(drive.t if hasattr(drive, "t") else 600.0, None)
+    assert blind.stop_reason == pl.LOCALIZATION and blind.destinations_reached == len(m.reached)

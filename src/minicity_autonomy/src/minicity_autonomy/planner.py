@@ -102,6 +102,7 @@ class PlannerParams:
     min_gap: float = 0.35
     time_gap: float = 1.0
     localization_timeout: float = 0.5
+    localization_future_tolerance: float = 0.05
     perception_timeout: float = 0.5
 
     def __post_init__(self):
@@ -773,12 +774,15 @@ class Planner:
         """
         p = self.params
         if (pose is None or len(pose) < 3 or not all(math.isfinite(float(v)) for v in pose[:3])
-                or (pose_stamp is not None and not (0.0 <= t - pose_stamp <= p.localization_timeout))):
-            return PlanOutput(None, 0.0, LOCALIZATION, route=list(self.route))
+                or (pose_stamp is not None
+                    and not (-p.localization_future_tolerance <= t - pose_stamp <= p.localization_timeout))):
+            return PlanOutput(None, 0.0, LOCALIZATION, route=list(self.route),
+                              destinations_reached=len(self.mission.reached) if self.mission is not None else 0)
         x, y, yaw = (float(v) for v in pose[:3])
         s, d = self._localize(x, y, yaw)
         if not self.route:
-            return PlanOutput(None, 0.0, NO_ROUTE)
+            return PlanOutput(None, 0.0, NO_ROUTE,
+                              destinations_reached=len(self.mission.reached) if self.mission is not None else 0)
         if self.mission is not None:
             self._mission_progress(t, s)
         lane = self.map.lanes[self.route[0]]
