@@ -5,6 +5,7 @@ Latency = receipt of a warning - publication of the mocap pose that completed th
 warning was computed from. The detector is a speed-threshold baseline (0.4 m/s) so a car driven at
 0.5 m/s is flagged and a car parked in an entrance zone is warned every sample.
 """
+import bisect
 import math
 import os
 import tempfile
@@ -40,7 +41,10 @@ def bench():
         lane = city.lanes[city.intersections["I0"].approaches[0].lane_id]
         waiting = city.pose_at(lane.id, lane.length - 0.5)
         pubs = {v: rospy.Publisher(f"/vrpn_client_node/{v}/pose", PoseStamped, queue_size=100) for v in ("fast", "waiting")}
-        published = {}        # pose stamp -> wall time of publication
+        # (pose stamp, wall time of publication), in stamp order: only appended by the publishing loop,
+        # searched by the warning callback in its own thread (iterating a dict the loop grows raised
+        # there, and with 40 s of poses every time: no warnings were ever measured)
+        published = []
         latencies = []
 
         def on_warning(msg):
@@ -48,13 +52,15 @@ def bench():
             if not msg.active:
                 return
             grid = math.floor(msg.header.stamp.to_sec() * 2.0 + 1e-9) / 2.0
-            trigger = min((s for s in published if s >= grid - 1e-9), default=None)
-            if trigger is not None:
-                latencies.append(now - published[trigger])
+            k = bisect.bisect_left(published, grid - 1e-9, key=lambda sw: sw[0])
+            if k < len(published):
+                latencies.append(now - published[k][1])
 
         rospy.Subscriber("/waiting/intersection_warning", IntersectionWarning, on_warning, queue_size=100)
         time.sleep(3.0)
-        t0 = math.floor(rospy.get_time())
+        # stamps on the 10 ms grid from now: a t0 floored to the second put every pose up to 1 s in the
+        # past, so the pose completing a warning's sample was often not yet published when it came
+        t0 = math.floor(rospy.get_time() * 100.0) / 100.0
         start = time.perf_counter()
         k = 0
         while time.perf_counter() - start < SECONDS:
@@ -63,7 +69,7 @@ def bench():
             wall = time.perf_counter()
             pubs["fast"].publish(pose_stamped(stamp, -3.0 + 0.005 * k, -2.0, 0.0))
             pubs["waiting"].publish(pose_stamped(stamp, *waiting))
-            published[round(t, 6)] = wall
+            published.append((round(t, 6), wall))
             k += 1
             time.sleep(max(0.0, start + 0.01 * k - time.perf_counter()))
         time.sleep(1.0)
