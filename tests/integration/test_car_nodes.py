@@ -197,7 +197,7 @@ def test_mux_applies_rate_limits_and_never_reverses(car):
     # the safety input asks for -0.5 m/s (reverse): the output stops at once and never reverses
     msgs = _outputs_while(safety, lambda: ackermann(rospy.Time.now(), 0.0, -0.5), 1.0, out)
     speed = np.array([m.drive.speed for m in msgs])
-    assert speed.min() == 0.0 and speed.max() <= 0.2 and np.all(speed[3:] == 0.0)   # allow_reverse false
+    assert speed.min() == 0.0 and speed.max() <= 0.2 + 1e-6 and np.all(speed[3:] == 0.0)   # allow_reverse false (0.2 as float32)
     for p in (auto, safety):
         p.unregister()
 

@@ -102,10 +102,6 @@ def test_stale_or_missing_localization_stops(city):
     assert out.desired_speed == 0.0 and out.stop_reason == LOCALIZATION and out.path is None
     assert planner.plan(1.0, (math.nan, 0.0, 0.0)).desired_speed == 0.0
     assert planner.plan(1.0, pose, pose_stamp=0.9).desired_speed > 0
-    # on sim time a pose can arrive before the /clock tick it is stamped at: a pose one tick ahead
-    # is current, one far in the future is not
-    assert planner.plan(1.0, pose, pose_stamp=1.01).desired_speed > 0
-    assert planner.plan(1.0, pose, pose_stamp=1.5).stop_reason == LOCALIZATION
 
 
 def _approach_lane(city):

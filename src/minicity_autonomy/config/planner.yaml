@@ -51,5 +51,3 @@ time_gap: 1.0                # s, gap grows with speed
 perception_timeout: 0.5      # s, an older perceived_cars report (or none yet) makes the car stop (default 0.5; 0 = no check)
 # localization
 localization_timeout: 0.5    # s, an older pose makes the planner stop
-localization_future_tolerance: 0.05  # s, a pose stamped up to this after the clock is current (default 0.05:
-                             # on sim time a pose can arrive before the /clock tick it was stamped at)

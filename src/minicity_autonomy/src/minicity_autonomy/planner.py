@@ -102,7 +102,6 @@ class PlannerParams:
     min_gap: float = 0.35
     time_gap: float = 1.0
     localization_timeout: float = 0.5
-    localization_future_tolerance: float = 0.05
     perception_timeout: float = 0.5
 
     def __post_init__(self):
@@ -774,8 +773,7 @@ class Planner:
         """
         p = self.params
         if (pose is None or len(pose) < 3 or not all(math.isfinite(float(v)) for v in pose[:3])
-                or (pose_stamp is not None
-                    and not (-p.localization_future_tolerance <= t - pose_stamp <= p.localization_timeout))):
+                or (pose_stamp is not None and not (0.0 <= t - pose_stamp <= p.localization_timeout))):
             return PlanOutput(None, 0.0, LOCALIZATION, route=list(self.route),
                               destinations_reached=len(self.mission.reached) if self.mission is not None else 0)
         x, y, yaw = (float(v) for v in pose[:3])
