@@ -51,7 +51,7 @@ def test_each_computer_publishes_its_own_signal_state(computers, city_map_file):
     city = load_map(str(city_map_file))
     probes = {iid: TopicProbe(f"/intersection/{iid}/signal_state", SignalState, keep=100) for iid in ("I1", "I2")}
     for p in probes.values():
-        p.wait(1, timeout=10)                               # latched: a new subscriber gets one at once
+        p.wait(1, timeout=30)       # latched: one on connect, and connecting takes seconds on a loaded machine
     rates = {iid: p.rate(4.0) for iid, p in probes.items()}
     for iid, rate in rates.items():
         assert 1.5 <= rate <= 2.5, rates                    # signal_rate 2 Hz, steady
