@@ -112,3 +112,15 @@ def one_numeric_thread() -> None:
         sys.modules["cv2"].setNumThreads(1)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
+
+
+def serialized_by(lock):
+    """A decorator running the function under ``lock``. rospy runs each subscription's callbacks
+    and each timer in a thread of its own; a node whose step is one object's state (not thread-safe)
+    wraps every callback and its tick with the same lock."""
+    def wrap(fn):
+        def call(*args):
+            with lock:
+                return fn(*args)
+        return call
+    return wrap
