@@ -20,7 +20,7 @@ def test_header_stamp_is_read_from_the_serialized_message():
 
 
 def test_the_clock_waits_for_a_lagging_car_and_not_for_a_dead_one():
-    lock = Lockstep(LockstepParams(enabled=True, max_lag_s=0.2, max_wait_s=1.0), ["car1", "car2"])
+    lock = Lockstep(LockstepParams(enabled=True, max_lag_s=0.2, max_wait_s=1.0))
     assert lock.may_advance(5.0, wall=0.0)                      # nothing heard yet: free run
     lock.heard("car1", "lane_lines", 4.95)
     lock.heard("car2", "lane_lines", 4.70)
@@ -42,7 +42,7 @@ def test_the_clock_waits_for_a_lagging_car_and_not_for_a_dead_one():
 
 
 def test_lockstep_off_never_holds_and_bad_parameters_are_refused():
-    lock = Lockstep(LockstepParams(enabled=False), ["car1"])
+    lock = Lockstep(LockstepParams(enabled=False))
     lock.heard("car1", "lane_lines", 0.0)
     assert lock.may_advance(100.0, wall=0.0)
     with pytest.raises(ParameterError, match="max_lag_s"):

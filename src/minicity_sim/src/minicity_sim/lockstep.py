@@ -47,9 +47,8 @@ def header_stamp(buff: bytes) -> float:
 class Lockstep:
     """Stamps heard per (car, topic) and whether the clock may advance to a sim time."""
 
-    def __init__(self, params: LockstepParams, cars):
+    def __init__(self, params: LockstepParams):
         self.params = params
-        self.cars = list(cars)
         self._stamp = {}        # (car, topic) -> newest stamp (s, sim)
         self._stalled = set()   # (car, topic) the clock no longer waits for, until heard again
         self._waiting_since = None
