@@ -1,13 +1,14 @@
 """Batch-city evaluation (issue 15, ``minicity drive-eval --batch``): a short city drive with cars on
 missions passes the verdict's checks, the red-light check catches a car that runs a red, and bad
 arguments are refused before any work."""
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from minicity_experiments.city_eval import CityEvalConfig, build_city, drive
+from minicity_experiments.city_eval import CityEvalConfig, build_city, drive, markdown
 
 
 def test_short_city_drive_on_missions_is_safe_and_reaches_destinations():
@@ -56,13 +57,14 @@ def test_a_car_running_a_red_light_is_counted_and_a_nominal_one_stops():
     (["--rtf", "2"], "--rtf"),
     (["--deadlock-s", "0"], "--deadlock-s"),
     (["--json", "no_such_dir/r.json"], "--json"),
+    (["--wall-clock"], "--wall-clock"),            # live only
 ])
 def test_bad_arguments_are_refused_before_working(argv, named, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "minicity_experiments.cli", "drive-eval", "--batch",
                            "--map", "city", *argv], cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert named in proc.stderr and "Traceback" not in proc.stderr
-    assert "wall" not in proc.stderr                                 # no progress line: nothing ran
+    assert not re.search(r"^wall +\d+ s", proc.stderr, re.M)        # no progress line: nothing ran
 
 
 def test_a_recorded_drive_scores_like_the_batch_drive(tmp_path):
@@ -101,6 +103,22 @@ def test_a_recorded_drive_scores_like_the_batch_drive(tmp_path):
                     time_to_change=np.array([lights[lane].time_to_change_s for lane in lanes], dtype=np.float32),
                     holders=[], flagged_vehicles=[])
                 writer.write_message(f"/intersection/{iid}/signal_state", t, msg, "minicity_msgs/msg/SignalState")
+        # the cars' loops as the live nodes record them: car1's autonomy at 20 Hz and lane detection
+        # at 15 Hz, car2's autonomy falling behind at 12 Hz
+        for name, hz_by_topic in (("car1", {"autonomy/cmd_raw": 20.0, "lane_lines": 15.0}),
+                                  ("car2", {"autonomy/cmd_raw": 12.0, "lane_lines": 15.0})):
+            for topic, hz in hz_by_topic.items():
+                kind = "ackermann_msgs/msg/AckermannDriveStamped" if "cmd" in topic else "minicity_msgs/msg/LaneLines"
+                for k in range(int(res.duration_s * hz)):
+                    t = k / hz
+                    header = st["std_msgs/msg/Header"](seq=k, stamp=st["builtin_interfaces/msg/Time"](
+                        sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="")
+                    if "cmd" in topic:
+                        msg = st[kind](header=header, drive=st["ackermann_msgs/msg/AckermannDrive"](
+                            steering_angle=0.0, steering_angle_velocity=0.0, speed=0.3, acceleration=0.0, jerk=0.0))
+                    else:
+                        msg = st[kind](header=header, lines=[], confidence=1.0, lane_offset_applied=0.0)
+                    writer.write_message(f"/{name}/{topic}", t, msg, kind)
     live = score_bag([bag], city, list(zip(bc.names, bc.modes)), config)
     assert [(v["car"], v["approach"], v["colour"]) for v in live["red_light_violations"]] == \
         [(v["car"], v["approach"], v["colour"]) for v in batch["red_light_violations"]] == [("car1", north, "red")]
@@ -113,3 +131,9 @@ def test_a_recorded_drive_scores_like_the_batch_drive(tmp_path):
     assert not live["stop_reasons_recorded"] and "held_by_a_light" in live["not_scored"]
     assert "every_car_reached_a_destination" not in live["checks"]
     assert live["overall"]["signal_state_rate_hz"]["I1"] == pytest.approx(2.0, abs=0.05)
+    rates = live["overall"]["loop_rate_hz"]
+    assert rates["car1"]["autonomy/cmd_raw"] == pytest.approx(20.0, abs=0.3)
+    assert rates["car1"]["lane_lines"] == pytest.approx(15.0, abs=0.3)
+    assert rates["car2"]["autonomy/cmd_raw"] == pytest.approx(12.0, abs=0.3)
+    assert live["checks"]["every_car_kept_its_loop_rate"] is False and not live["passed"]
+    assert f"autonomy/cmd_raw {rates['car2']['autonomy/cmd_raw']:.2f} (fastest" in markdown(live)   # the slowest car

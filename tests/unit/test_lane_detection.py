@@ -191,3 +191,39 @@ def test_lane_detector_node_yaml_documents_exactly_the_node_parameters(tmp_path)
     bad.write_text("profile: minicity\nmin_confidence: 0.3\n")
     with pytest.raises(ValueError, match=r"lane_detector\.yaml.*min_confidence"):
         load_params_yaml(LaneDetectorNodeParams, bad)
+
+
+def test_the_camera_never_steers_a_car_off_its_route_on_the_roundabout():
+    """City render + OpenCV detector + planner along a route round R1 (east entry, past the north
+    exit, out west). The ring splits and merges at every arm, so the camera's lines there lead into
+    the exits (measured up to 16 cm off the route before this rule: the live 6-car city's car6 took
+    the north exit on every lap and circled the block 5 times). On the ring and its connectors the
+    path is the map's; on the road before it the detection still moves it (here the lane-shift
+    failure's shifted lines: s_bar = 0.1 m moves the path about s_bar / 2 to the left)."""
+    from minicity_autonomy.planner import Planner, PlannerParams
+    from minicity_common.map import load_map
+
+    city = load_map("city")
+    config = ROOT / "src"
+    camera = CameraModel.from_yaml(config / "minicity_sim/config/camera/front_camera_320x240.yaml",
+                                   config / "minicity_common/config/camera/front_camera_mount.yaml")
+    render = CameraRenderer(camera, city.markings,
+                            yaml.safe_load((config / "minicity_sim/config/camera/render.yaml").read_text()))
+    route = ["R1_block_cw", "R1.east.entry", "R1.ring.east.north", "R1.ring.north", "R1.ring.north.west",
+             "R1.west.exit", "R1_to_I3"]
+    for shift in (0.0, 0.1):
+        detector = LaneDetector(load_profile("minicity"), camera, lateral_offset_m=shift)
+        planner = Planner(city, PlannerParams(route_mode="scripted"), route=list(route))
+        on_road, on_ring, t = [], [], 0.0
+        for lid, lo, hi in [("R1_block_cw", 0.6, 0.95), *((lid, 0.0, 1.0) for lid in route[1:6])]:
+            lane = city.lanes[lid]
+            for k in range(int(lo * (len(lane.s) - 1)), int(hi * (len(lane.s) - 1)) + 1, 3):
+                (x, y), yaw = lane.centerline[k], lane.headings[k]
+                t += 0.05
+                out = planner.plan(t, (x, y, yaw), detector.detect(render.render(x, y, yaw)))
+                (on_ring if city.lanes[out.lane_id].roundabout_id else on_road).append(out)
+        assert all(not o.used_detection and o.lane_correction == 0.0 for o in on_ring), shift
+        assert {o.lane_id for o in on_ring} >= {"R1.east.entry", "R1.ring.east.north", "R1.ring.north"}
+        road = [o.lane_correction for o in on_road if o.lane_id == "R1_block_cw" and o.used_detection]
+        assert len(road) >= 3                                       # the road before the ring: lines used
+        assert np.median(road) == pytest.approx(shift / 2, abs=0.02), shift

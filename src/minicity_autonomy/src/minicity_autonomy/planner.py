@@ -534,18 +534,21 @@ class Planner:
         """Concatenated centreline of the route lanes with stations from the start of route[0]."""
         key = tuple(self.route)
         if key != self._cache_key:
-            pts, stations, in_box, offset = [], [], [], 0.0
+            pts, stations, in_box, unlined, offset = [], [], [], [], 0.0
             for lid in self.route:
                 lane = self.map.lanes[lid]
                 start = 1 if pts else 0
                 pts.append(lane.centerline[start:])
                 stations.append(lane.s[start:] + offset)
-                in_box.append(np.full(len(lane.s) - start, lane.intersection_id is not None and lane.kind == "turn"))
+                box = lane.intersection_id is not None and lane.kind == "turn"
+                in_box.append(np.full(len(lane.s) - start, box))
+                unlined.append(np.full(len(lane.s) - start, box or lane.roundabout_id is not None))
                 offset += lane.length
             self._cache_key = key
             self._route_pts = np.vstack(pts)
             self._route_s = np.concatenate(stations)
             self._route_box = np.concatenate(in_box)
+            self._route_unlined = np.concatenate(unlined)
             self._route_normals = None
         return self._route_pts, self._route_s, self._route_box
 
@@ -555,6 +558,11 @@ class Planner:
         if self._route_normals is None:
             self._route_normals = PolylineNormals(pts)
         return self._route_normals
+
+    def _unlined(self, stations: np.ndarray) -> np.ndarray:
+        """Per path station: inside a box or on a roundabout lane (no lines of one lane there)."""
+        _, st, _ = self._route_polyline()
+        return np.interp(np.clip(stations, st[0], st[-1]), st, self._route_unlined.astype(float)) > 0.5
 
     def _map_path(self, s0: float):
         pts, st, box = self._route_polyline()
@@ -787,22 +795,25 @@ class Planner:
         path, stations, in_box = self._map_path(s)
         iid_here = self.map.in_intersection(x, y)
 
-        # lateral correction from the detected lane lines (not inside the box: no paint there)
+        # lateral correction from the detected lane lines, not where the lines do not outline one
+        # lane: inside a box (no paint) and on a roundabout, whose ring splits and merges at every
+        # arm (there the camera's lines lead into the exits: measured up to 16 cm off the route)
         correction, used = 0.0, False
-        if lane_detection is not None and iid_here is None and p.detection_weight > 0:
+        unlined = self._unlined(stations)
+        if lane_detection is not None and iid_here is None and lane.roundabout_id is None and p.detection_weight > 0:
             lines = extract_lines(lane_detection, p.detection_min_confidence)
             center_bl = centerline_from_lines(lines, self.map.lane_width)
             if center_bl is not None and len(center_bl) >= 2:
                 center_w = to_world(center_bl, (x, y, yaw))
                 st_c, lat_c = project_on_polyline(center_w, path)
-                valid = ~np.interp(st_c, stations - stations[0], in_box.astype(float)).astype(bool)
+                valid = ~np.interp(st_c, stations - stations[0], unlined.astype(float)).astype(bool)
                 if np.any(valid):
                     correction = _median(lat_c[valid]) * p.detection_weight
                     used = True
         if used and correction != 0.0:
             fade = np.ones(len(path))
-            if np.any(in_box):
-                entry = stations[np.argmax(in_box)]
+            if np.any(unlined):
+                entry = stations[np.argmax(unlined)]
                 beyond = stations >= entry
                 fade[beyond] = np.clip(1.0 - (stations[beyond] - entry) / max(p.intersection_fade, 1e-6), 0.0, 1.0)
             path = offset_polyline(path, correction * fade)

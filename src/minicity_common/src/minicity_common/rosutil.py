@@ -3,6 +3,7 @@
 The only module of the libraries that imports rospy; nodes use it so the libraries stay ROS-free.
 """
 import math
+import warnings
 
 import rospy
 from ackermann_msgs.msg import AckermannDriveStamped
@@ -124,3 +125,14 @@ def serialized_by(lock):
                 return fn(*args)
         return call
     return wrap
+
+
+def synchronous_publisher(topic, msg_class, **kwargs) -> rospy.Publisher:
+    """A rospy publisher that writes to its subscribers' sockets in the publishing thread
+    (``queue_size=None``), without rospy's warning about it. A queued publisher wakes one writer
+    thread per subscriber for every message, three times the CPU at 100 Hz (bench/bench_publish.py);
+    the price is that a subscriber that stops reading, socket open, blocks ``publish`` once the
+    kernel's socket buffer is full. For the simulator's high-rate streams, not the car's safety path."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SyntaxWarning)
+        return rospy.Publisher(topic, msg_class, queue_size=None, **kwargs)

@@ -23,11 +23,14 @@ every control period (20 Hz):
   light plus a queue should make it wait), whatever held it;
 * **lane keeping**: |lateral offset| p50/p99 from the nearest lane centre outside the intersection
   boxes (:func:`minicity_sim.trajectory_metrics.lateral_offsets`), road departures (world events);
-* **speed**: sim seconds per wall second of the whole run (``x_real_time``).
+* **speed**: sim seconds per wall second of the whole run (``x_real_time``, start-up included); live,
+  each car's loop rates from the bag (``loop_rate_hz``: autonomy commands and lane detections per
+  second of the session's clock; a check when recorded: >= MIN_AUTONOMY_HZ and MIN_LANE_LINES_HZ).
 
 ``passed`` is the verdict: no collision among nominal cars, no deadlock, no stuck nominal car, no
 red-light or yellow violation by a nominal car, every nominal car reached a destination and passed
-every intersection and roundabout (``require_all_passages``), no road departure.
+every intersection and roundabout (``require_all_passages``), no road departure; live, every car
+kept its loop rate (when recorded).
 """
 from __future__ import annotations
 
@@ -38,6 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from minicity_common.traffic_light import GREEN, RED, YELLOW
+
+# a live car kept up when its autonomy ticked at >= 19 of 20 Hz and its lane detector delivered
+# >= 0.9 of the SIL camera's 15 Hz, per second of the session's clock
+MIN_AUTONOMY_HZ = 19.0
+MIN_LANE_LINES_HZ = 13.5
 
 HOLD_BY_LIGHT = ("red_light", "yellow_light")
 
@@ -62,6 +70,7 @@ class CityEvalConfig:
     live: bool = False                   # a live SIL session scored from its bag (else the batch city)
     rtf: float = 1.0                     # live: sim seconds per wall second
     camera: bool = True                  # live: camera rendering and lane detection in the loop
+    wall_clock: bool = False             # live: every node on the wall clock (no /clock, no lockstep; rtf 1)
 
     def check(self):
         """ValueError naming the argument when one is out of range; the map must load."""
@@ -76,6 +85,9 @@ class CityEvalConfig:
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value!r}")
         if not (math.isfinite(self.yellow_margin_m) and self.yellow_margin_m >= 0):
             raise ValueError(f"--yellow-margin-m must be a finite number >= 0, got {self.yellow_margin_m!r}")
+        if self.wall_clock and (not self.live or self.rtf != 1.0):
+            raise ValueError(f"--wall-clock is for a live session at --rtf 1, got "
+                             f"{'--rtf %g' % self.rtf if self.live else '--batch'}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"--seed must be an integer >= 0, got {self.seed!r}")
         bad = [m for m in self.modes if m not in MODES]
@@ -386,7 +398,7 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
     names = [n for n, _ in cars]
     bags = [bags] if isinstance(bags, (str, bytes)) or hasattr(bags, "suffix") else list(bags)
     tracks = {n: ([], []) for n in names}
-    recorded = set()
+    recorded, bag_topics = set(), {}
     signal_msgs = {iid: [] for iid in city_map.intersections}
     status = {n: [] for n in names}
     reached = {}
@@ -394,6 +406,7 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
     for bag in bags:
         contents = read_bag(bag, pose_topics=[f"/{n}/ground_truth/pose" for n in names])
         recorded |= set(contents.topics)
+        bag_topics[bag] = set(contents.topics)
         for n in names:
             stream = contents.streams.get(f"/{n}/ground_truth/pose")
             if stream is not None:
@@ -460,6 +473,24 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
         rates[iid] = round((len(stamps) - 1) / (stamps[-1] - stamps[0]), 3) if len(stamps) > 1 and \
             stamps[-1] > stamps[0] else 0.0
     result["overall"]["signal_state_rate_hz"] = rates
+    # did every car's loop keep its rate (a computer that cannot keep up drops frames and ticks):
+    # messages per second of the scored span, by header stamp (the clock the session ran on)
+    loop_rates = {}
+    for n in names:
+        for topic in ("autonomy/cmd_raw", "lane_lines"):
+            full = f"/{n}/{topic}"
+            if full in recorded:
+                stamps = np.array([_stamp_s(m.header) for bag in bags if full in bag_topics[bag]
+                                   for _, m in read_messages(bag, full)])
+                inside = int(np.count_nonzero((stamps >= t0) & (stamps <= t1)))
+                loop_rates.setdefault(n, {})[topic] = round(inside / max(float(t1 - t0), 1e-9), 2)
+    result["overall"]["loop_rate_hz"] = loop_rates
+    result["clock"] = "wall" if config.wall_clock else "sim"
+    if loop_rates:
+        result["checks"]["every_car_kept_its_loop_rate"] = all(
+            r.get("autonomy/cmd_raw", 0.0) >= MIN_AUTONOMY_HZ and
+            (not config.camera or r.get("lane_lines", 0.0) >= MIN_LANE_LINES_HZ) for r in loop_rates.values())
+        result["passed"] = all(result["checks"].values())
     result["stop_reasons_recorded"] = have_status
     result["not_scored"] = {}
     if destinations is None:
@@ -561,6 +592,8 @@ def config_command(config: CityEvalConfig) -> str:
            f"--minutes {config.minutes:g} --seed {config.seed}")
     if config.live and config.rtf != 1.0:
         cmd += f" --rtf {config.rtf:g}"
+    if config.live and config.wall_clock:
+        cmd += " --wall-clock"
     if config.live and not config.camera:
         cmd += " --no-camera"
     if tuple(config.modes) != ("nominal",):
@@ -576,7 +609,9 @@ def markdown(result: dict) -> str:
     kind = "Live SIL" if result.get("live") else "Batch city"
     dest = "not recorded" if o["destinations_reached"] is None else \
         f"{o['destinations_reached']} (min per car {o['destinations_min_per_car']})"
-    speed = "" if o["x_real_time"] is None else f" (x{o['x_real_time']:.2f} real time)"
+    speed = "" if o["x_real_time"] is None else f" (x{o['x_real_time']:.2f} real time, start-up included)"
+    if result.get("clock") == "wall":
+        speed = " (wall clock: the world at x1 by construction; the loop rates below say whether the cars kept up)"
     wall = "" if o["wall_s"] is None else f" in {o['wall_s']:.0f} wall s"
     lines = [f"# {kind}: {result['cars']} cars, {result['minutes']:g} sim min on `{result['map']}` "
              f"(seed {result['seed']})", "",
@@ -597,6 +632,13 @@ def markdown(result: dict) -> str:
     if "signal_state_rate_hz" in o:
         lines += ["Recorded signal_state rate (Hz): " + ", ".join(f"{k} {v:.2f}" for k, v in
                                                                 o["signal_state_rate_hz"].items()) + ".", ""]
+    if o.get("loop_rate_hz"):
+        by_topic = {}
+        for rates in o["loop_rate_hz"].values():
+            for topic, hz in rates.items():
+                by_topic.setdefault(topic, []).append(hz)
+        lines += ["Recorded loop rates, slowest car (Hz per second of the session's clock): " + ", ".join(
+            f"{topic} {min(v):.2f} (fastest {max(v):.2f})" for topic, v in by_topic.items()) + ".", ""]
     if result["detector"] and "detector_estimates" in o:
         lines += [f"Intersection computers' detector `{result['detector']}`: {o['detector_estimates']} estimates, "
                   f"cars flagged unsafe: {', '.join(o['cars_flagged_unsafe']) or 'none'}, "

@@ -30,6 +30,9 @@ def add_arguments(parser):
                         help="comma-separated mode per car (the last one repeats); default nominal")
     parser.add_argument("--minutes", type=float, default=5.0, help="sim minutes to drive (default 5)")
     parser.add_argument("--rtf", type=float, default=None, help="sim seconds per wall second (default 1; live only)")
+    parser.add_argument("--wall-clock", action="store_true",
+                        help="live only: run every node on the wall clock, as the cars do on hardware (no /clock, "
+                             "no lockstep; --rtf 1 only). Default: sim time, with the clock held for lagging cars")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--map", default="city", help="map name (default city; minicity: the figure-eight)")
     parser.add_argument("--no-camera", action="store_true",
@@ -88,7 +91,7 @@ def run_batch(args) -> int:
     from minicity_experiments.city_eval import CityEvalConfig, markdown, run_city_eval
 
     live_only = [flag for flag, given in (("--rtf", args.rtf is not None), ("--no-camera", args.no_camera),
-                                          ("--out", args.out is not None)) if given]
+                                          ("--out", args.out is not None), ("--wall-clock", args.wall_clock)) if given]
     if live_only:
         raise SystemExit(f"minicity drive-eval: {', '.join(live_only)} only apply to the live SIL, not to --batch")
     _check_outputs(args)
@@ -138,7 +141,8 @@ def run_live_city(args) -> int:
     model = args.intersection or "gru"
     config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
                             detector=model, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s, live=True,
-                            rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera)
+                            rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera,
+                            wall_clock=args.wall_clock)
     try:
         city_map = config.check()
     except ValueError as exc:
@@ -156,7 +160,7 @@ def run_live_city(args) -> int:
     errors = []
     bags = run_sil_session(cars, config.minutes * 60.0, out / "drive", rtf=config.rtf, seed=config.seed,
                            map_name=config.map_name, camera=config.camera, intersection={"model": model},
-                           progress=progress, callback_errors=errors)
+                           progress=progress, callback_errors=errors, sim_time=not config.wall_clock)
     wall_s = time.perf_counter() - started
     result = score_bag(bags, city_map, cars, config, run_wall_s=wall_s)
     result["callback_errors"] = errors
@@ -194,8 +198,12 @@ def run(args) -> int:
     intersection = None
     if args.intersection:
         intersection = {"model": args.intersection, "vehicles": "[" + ",".join(n for n, _ in cars) + "]"}
-    bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=1.0 if args.rtf is None else args.rtf, seed=args.seed,
-                           map_name=args.map, camera=not args.no_camera, intersection=intersection)
+    rtf = 1.0 if args.rtf is None else args.rtf
+    if args.wall_clock and rtf != 1.0:
+        raise SystemExit(f"minicity drive-eval: --wall-clock runs at --rtf 1, got --rtf {rtf:g}")
+    bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=rtf, seed=args.seed,
+                           map_name=args.map, camera=not args.no_camera, intersection=intersection,
+                           sim_time=not args.wall_clock)
     result = evaluate_bag(bags[0], load_map(args.map), [n for n, _ in cars])
     result.update(bag=recorded_path(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
     if args.intersection:

@@ -248,8 +248,8 @@ class TopicProbe:
 
 def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="city", camera=True,
                     intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15,
-                    route_mode="mission", lockstep=True, callback_errors=None) -> list:
-    """Run a closed-loop SIL session through the real nodes on sim time and record it with rosbag.
+                    route_mode="mission", lockstep=True, callback_errors=None, sim_time=True) -> list:
+    """Run a closed-loop SIL session through the real nodes and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
     ``intersection``: None, or a dict of sil_intersections.launch args (model, checkpoint, threshold;
@@ -266,14 +266,20 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
     sim logs the real-time factor achieved.
     ``callback_errors``: None raises after the session if a node's callback raised (the tests); a
     list collects those log lines instead (the evaluations report them beside their scores).
+    ``sim_time``: True runs every node on the simulator's /clock; False on the wall clock, as the cars
+    run on hardware (``rtf`` must be 1, no lockstep, no /clock: the cheapest session, and a computer
+    that cannot keep up shows in the driving instead of in the session's length).
     When the session fails, the nodes' logs are kept in ``<bag dir>/ros_logs``.
     """
+    if not sim_time and rtf != 1.0:
+        raise ValueError(f"a session on the wall clock runs at real-time factor 1, not {rtf:g}")
     bag_prefix = Path(bag_prefix).resolve()   # roslaunch runs rosbag in ROS_HOME: never a relative path
     bag_prefix.parent.mkdir(parents=True, exist_ok=True)
+    earlier = set(bag_prefix.parent.glob(bag_prefix.name + "*.bag"))   # an earlier run's in the same directory
     session = RosSession()
     try:
-        # every node must start on sim time, so the flag is set before any of them
-        session.run(["rosparam", "set", "/use_sim_time", "true"])
+        # every node must start on the same clock, so the flag is set before any of them
+        session.run(["rosparam", "set", "/use_sim_time", str(bool(sim_time)).lower()])
         recorder = session.launch("launch/record.launch", prefix=str(bag_prefix), split_duration="1h")
         session.wait_for_topic("/rosout", timeout=30)
         time.sleep(1.0)
@@ -297,9 +303,9 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
         for name, _ in cars:
             session.wait_for_topic(f"/{name}/autonomy/cmd_raw", timeout=90)
         sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",
-                             map=map_name, use_sim_time="true", real_time_factor=rtf, seed=seed,
-                             duration=duration_s, camera=str(bool(camera)).lower(), camera_rate=camera_rate,
-                             lockstep=str(bool(lockstep)).lower())
+                             map=map_name, use_sim_time=str(bool(sim_time)).lower(), real_time_factor=rtf,
+                             seed=seed, duration=duration_s, camera=str(bool(camera)).lower(),
+                             camera_rate=camera_rate, lockstep=str(bool(lockstep and sim_time)).lower())
         deadline = time.monotonic() + (timeout_s or 60 + 3 * duration_s / max(rtf, 0.1))
         while sil.poll() is None:
             if time.monotonic() > deadline:
@@ -317,7 +323,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
             callback_errors.extend(errors)
         time.sleep(1.0)
         session.stop(recorder)
-        bags = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag"))
+        bags = sorted(set(bag_prefix.parent.glob(bag_prefix.name + "*.bag")) - earlier)
         active = sorted(bag_prefix.parent.glob(bag_prefix.name + "*.bag.active"))
         if active or not bags:
             raise RuntimeError(f"rosbag record left {active or 'no bag'}; logs in {session.tmp}")
