@@ -32,13 +32,13 @@
     <param name="lockstep/enabled" value="$(arg lockstep)"/>
   </node>
 
-  <node if="$(arg camera)" pkg="minicity_sim" type="camera_sim" name="camera_sim" output="screen" required="true">
-    <rosparam command="load" file="$(find minicity_sim)/config/camera_sim.yaml"/>
-    <rosparam command="load" file="$(find minicity_sim)/config/camera/render.yaml" ns="render"/>
-    <rosparam param="cars" subst_value="true">$(arg cars)</rosparam>
-    <param name="map" value="$(arg map)"/>
-    <param name="rate" value="$(arg camera_rate)"/>
-    <param name="intrinsics" value="$(arg intrinsics)"/>
-    <param name="extrinsics" value="$(arg extrinsics)"/>
-  </node>
+  <!-- one camera node per car (sil_cameras.launch); cars is a count or a yaml list of names -->
+  <arg name="camera_names" value="$(eval ','.join('car%d' % (k + 1) for k in range(int(cars))) if str(cars).strip().isdigit() else ','.join(n.strip() for n in str(cars).strip().strip('[]').split(',') if n.strip()))"/>
+  <include if="$(arg camera)" file="$(dirname)/sil_cameras.launch">
+    <arg name="names" value="$(arg camera_names)"/>
+    <arg name="map" value="$(arg map)"/>
+    <arg name="rate" value="$(arg camera_rate)"/>
+    <arg name="intrinsics" value="$(arg intrinsics)"/>
+    <arg name="extrinsics" value="$(arg extrinsics)"/>
+  </include>
 </launch>

@@ -30,7 +30,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 FAULT_AT_S = 12.0
-END_S = 34.0
+END_S = 50.0     # a respawned detector warms up (10 s of windows) and judges the standing cars (10 s)
 THREAT_M = 3.0
 FRONT_M = 0.35     # rear axle to front bumper
 LENGTH_M = 0.5

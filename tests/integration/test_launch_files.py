@@ -8,7 +8,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 EXPECTED = {
-    "sil.launch": {"/minicity_sim", "/camera_sim"},
+    "sil.launch": {"/minicity_sim", "/car1/camera_sim", "/car2/camera_sim"},   # one camera per car
     "car.launch": {"/car1/failure_manager", "/car1/lane_detector", "/car1/autonomy", "/car1/noisy_driver",
                    "/car1/command_mux"},
     # with the required intersection_id:=I1 vehicles:=[car1]

@@ -97,7 +97,9 @@ def _sil_params(*args):
 @pytest.mark.parametrize("map_name, intersections", [("minicity", ["I0"]), ("city", ["I1", "I2", "I3"])])
 def test_minicity_sil_starts_n_cars_with_their_modes_and_a_computer_per_intersection(map_name, intersections):
     params = _sil_params(f"map:={map_name}", "cars:=4", "modes:=nominal,speeding,lane_shift,nominal")
-    assert params["/minicity_sim/cars"] == 4 and params["/camera_sim/cars"] == 4
+    assert params["/minicity_sim/cars"] == 4
+    assert [params[f"/car{k}/camera_sim/cars"] for k in (1, 2, 3, 4)] == [["car1"], ["car2"], ["car3"], ["car4"]]
+    assert "/car5/camera_sim/cars" not in params
     assert [params[f"/car{k}/failure_manager/mode"] for k in (1, 2, 3, 4)] == ["nominal", "speeding", "lane_shift", "nominal"]
     assert sorted({params[f"/car{k}/autonomy/seed"] for k in (1, 2, 3, 4)}) == [0, 1, 2, 3]
     assert "/car5/autonomy/seed" not in params
@@ -108,7 +110,8 @@ def test_minicity_sil_starts_n_cars_with_their_modes_and_a_computer_per_intersec
         assert params[f"/intersection/{i}/reservation_manager/known_vehicles"] == ["car1", "car2", "car3", "car4"]
         assert params[f"/intersection/{i}/failure_detector/map_name"] == map_name
     # the SIL cameras and the lane detectors share one calibration
-    assert {params["/camera_sim/intrinsics"]} == {params[f"/car{k}/lane_detector/camera_intrinsics"] for k in (1, 2, 3, 4)}
+    assert {params[f"/car{k}/camera_sim/intrinsics"] for k in (1, 2, 3, 4)} == \
+        {params[f"/car{k}/lane_detector/camera_intrinsics"] for k in (1, 2, 3, 4)}
 
 
 def test_minicity_sil_defaults_to_two_nominal_cars_and_refuses_a_short_mode_list():

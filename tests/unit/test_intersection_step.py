@@ -183,3 +183,32 @@ def test_a_detector_behind_the_mocap_is_not_ready():
     assert not st.ready and "b" in st.current and "b" not in st.windowed
     feed(step, 13.0, 25.0, {"a": 0.0, "b": 1.0})
     assert step.status(25.0).ready
+
+
+def test_a_restarted_detector_is_not_ready_before_it_has_judged_a_standing_car():
+    """A restarted detector has lost its flags. Car b stands still (waiting at a line, as a car the
+    lost flag had stopped): its full windows are standing, which neither raise nor clear a flag, so
+    they tell nothing of b. The detector is not ready until b has stood for standing_clear_ticks (the
+    time a standing flag takes to clear); a driving car a is judged by its first full window."""
+    step = make_step(standing_clear_ticks=6)
+    t = 0.0
+    outs = []
+    for t in np.round(np.arange(0.0, 10.0 + 1e-9, 0.05), 9):
+        new = step.add_pose(MocapPose.from_yaw("a", float(t), 0.3 * float(t), 0.0, 0.0), now=float(t)).new_sample
+        new |= step.add_pose(MocapPose.from_yaw("b", float(t), 5.0, 1.0, 0.0), now=float(t)).new_sample
+        if new:
+            outs.append(step.tick(float(t)))
+    st = step.status(10.0)
+    assert st.windowed == ("a", "b") and st.judged == ("a",) and not st.ready
+    standing_ticks = 0
+    while not step.status(t).ready:
+        t = round(t + 0.5, 9)
+        for k in range(10):
+            tk = round(t - 0.45 + 0.05 * k, 9)
+            step.add_pose(MocapPose.from_yaw("a", tk, 0.3 * tk, 0.0, 0.0), now=tk)
+            step.add_pose(MocapPose.from_yaw("b", tk, 5.0, 1.0, 0.0), now=tk)
+        step.tick(t)
+        standing_ticks += 1
+        assert standing_ticks < 10
+    # judged on b's 6th standing estimate: those of the first 10 s and the ticks after
+    assert step.status(t).judged == ("a", "b") and len(estimated(outs, "b")) + standing_ticks == 6

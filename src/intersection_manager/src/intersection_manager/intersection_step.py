@@ -185,15 +185,19 @@ class DetectorOutput:
 
 @dataclass
 class DetectorStatus:
-    """The detector's heartbeat: ready iff every vehicle currently seen has a full window. A car
-    whose poses this detector drops as too old (the detector is behind the mocap: a loaded
-    computer) is seen but has no window: the detector is blind to it, so not ready."""
+    """The detector's heartbeat: ready iff every vehicle currently seen has a full window and has
+    been judged (:attr:`OnlineDetector.judged`). A car whose poses this detector drops as too old
+    (the detector is behind the mocap: a loaded computer) is seen but has no window: the detector
+    is blind to it, so not ready. A restarted detector has lost its flags: until it has judged a
+    car standing near the box (which shows nothing to judge) it must not call itself ready, or the
+    cars it held would go while a failing car is still there."""
 
     ready: bool
     watched: tuple
     current: tuple          # vehicles with a pose (accepted, or dropped as too old) within stale_s of now
     windowed: tuple         # of those, the ones with a full window
     dropped: dict           # vehicle -> {reason: count}
+    judged: tuple = ()      # of the windowed, the ones judged since the detector started
 
 
 class DetectorStep:
@@ -280,7 +284,10 @@ class DetectorStep:
                 if fresh and track.buffer.ready:
                     windowed.append(vid)
         dropped = {vid: dict(s["dropped"]) for vid, s in self.online.stats().items() if s["dropped"]}
-        return DetectorStatus(len(windowed) == len(current), self.vehicles, tuple(current), tuple(windowed), dropped)
+        judged = self.online.judged
+        judged_windowed = tuple(v for v in windowed if v in judged)
+        return DetectorStatus(len(judged_windowed) == len(windowed) == len(current), self.vehicles, tuple(current),
+                              tuple(windowed), dropped, judged_windowed)
 
 
 # ------------------------------------------------------------------------------------------------

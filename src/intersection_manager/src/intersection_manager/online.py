@@ -182,6 +182,8 @@ class OnlineDetector:
         self.intersection_id = intersection_id
         self._tracks: dict[str, _Track] = {}
         self._flags: dict[str, _Flag] = {}
+        self._judged: set = set()            # vehicles with an estimate that could raise or clear a flag
+        self._unjudged_standing: dict = {}   # vehicle -> consecutive standing ticks before its first judgement
         self._warned: set = set()
         self._box_index = None
         self._box_circle = None
@@ -248,6 +250,8 @@ class OnlineDetector:
             silent = t - last
             if silent > self.params.forget_s:
                 del self._tracks[vid]
+                self._judged.discard(vid)
+                self._unjudged_standing.pop(vid, None)
                 continue
             if silent > self.params.stale_s:
                 continue
@@ -274,6 +278,15 @@ class OnlineDetector:
             seen.add(e.vehicle_id)
             flag = self._flags.get(e.vehicle_id)
             frozen = self._frozen(e)
+            if e.vehicle_id not in self._judged:
+                # a detector that has not judged a car yet (just started, or restarted and its flags
+                # lost) knows nothing of it: judged by an estimate that counts, or by standing as
+                # long as a standing flag takes to clear
+                standing = self._unjudged_standing.get(e.vehicle_id, 0) + 1 if frozen == "standing" else 0
+                self._unjudged_standing[e.vehicle_id] = standing
+                if not frozen or 0 < self.params.standing_clear_ticks <= standing:
+                    self._judged.add(e.vehicle_id)
+                    self._unjudged_standing.pop(e.vehicle_id, None)
             if frozen:
                 if flag is not None:            # keep the flag, neither raised nor cleared here
                     flag.probability, flag.absent = e.probability, 0
@@ -383,6 +396,12 @@ class OnlineDetector:
         if self.city_map is None or track is None or track.pose is None or self.params.hold_near_box_m <= 0:
             return False
         return bool(self.near_box([track.pose[:2]], self.params.hold_near_box_m)[0])
+
+    @property
+    def judged(self) -> set:
+        """Vehicles this detector has judged since it started (or since it forgot them): an estimate
+        that could raise or clear a flag, or ``standing_clear_ticks`` standing ones."""
+        return set(self._judged)
 
     @property
     def flagged(self) -> dict:
