@@ -25,7 +25,8 @@ every control period (20 Hz):
   boxes (:func:`minicity_sim.trajectory_metrics.lateral_offsets`), road departures (world events);
 * **speed**: sim seconds per wall second of the whole run (``x_real_time``, start-up included); live,
   each car's loop rates from the bag (``loop_rate_hz``: autonomy commands and lane detections per
-  second of the session's clock; a check when recorded: >= MIN_AUTONOMY_HZ and MIN_LANE_LINES_HZ).
+  second of the session's clock; a check when recorded: >= MIN_AUTONOMY_HZ and >= MIN_LANE_LINES_SHARE
+  of the camera rate).
 
 ``passed`` is the verdict: no collision among nominal cars, no deadlock, no stuck nominal car, no
 red-light or yellow violation by a nominal car, every nominal car reached a destination and passed
@@ -43,9 +44,12 @@ import numpy as np
 from minicity_common.traffic_light import GREEN, RED, YELLOW
 
 # a live car kept up when its autonomy ticked at >= 19 of 20 Hz and its lane detector delivered
-# >= 0.9 of the SIL camera's 15 Hz, per second of the session's clock
+# >= 0.9 of its SIL camera's frames, per second of the session's clock
 MIN_AUTONOMY_HZ = 19.0
-MIN_LANE_LINES_HZ = 13.5
+MIN_LANE_LINES_SHARE = 0.9
+# a car standing at a signal's stop line: true speed below this for at least this long
+STANDSTILL_MPS = 0.003
+STANDSTILL_MIN_S = 1.0
 
 HOLD_BY_LIGHT = ("red_light", "yellow_light")
 
@@ -71,6 +75,7 @@ class CityEvalConfig:
     rtf: float = 1.0                     # live: sim seconds per wall second
     camera: bool = True                  # live: camera rendering and lane detection in the loop
     wall_clock: bool = False             # live: every node on the wall clock (no /clock, no lockstep; rtf 1)
+    camera_rate: float = 15.0            # live: Hz of each car's SIL camera
 
     def check(self):
         """ValueError naming the argument when one is out of range; the map must load."""
@@ -78,7 +83,7 @@ class CityEvalConfig:
 
         if isinstance(self.cars, bool) or not isinstance(self.cars, int) or self.cars < 1:
             raise ValueError(f"--cars must be an integer >= 1, got {self.cars!r}")
-        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s", "rtf"):
+        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s", "rtf", "camera_rate"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
@@ -147,6 +152,8 @@ class CityMonitor:
                            for ap in m.intersections[iid].approaches]
         self.half_lane = 0.5 * m.lane_width + 0.1
         self._before = np.full((self.n, len(self.approaches)), np.nan)   # m of the front bumper before each line
+        self._at_line = {}          # (car, approach) -> front bumper before the line, per tick of this standstill
+        self.line_stops = []        # (car, m of the front bumper before the line) per standstill at a signal's line
         self._colour = {}        # approach lane -> colour at the previous tick
         self.red_violations, self.yellow_violations = [], []
         self._yellow_watch = {}  # (car, approach lane) -> {"onset", "judge_t", "could_stop"}
@@ -234,6 +241,25 @@ class CityMonitor:
                     self.yellow_violations.append(dict(event, yellow_onset_t=round(watch["onset"], 3)))
             self._before[:, k] = now
             self._colour[ap.lane_id] = colour
+            # where the cars stand at the line (the stop point puts the front stop_line_margin -
+            # reach before it): one median per standstill of at least STANDSTILL_MIN_S
+            with np.errstate(invalid="ignore"):
+                standing = on_lane & (speeds < STANDSTILL_MPS) & (np.abs(before) < 0.3)
+            for i in range(self.n):
+                if standing[i]:
+                    self._at_line.setdefault((i, k), []).append((t, float(before[i])))
+                elif (i, k) in self._at_line:
+                    self._close_line_stop(i, k)
+
+    def _close_line_stop(self, i, k):
+        values = self._at_line.pop((i, k))
+        if values[-1][0] - values[0][0] >= STANDSTILL_MIN_S - 1e-9:
+            self.line_stops.append((self.names[i], float(np.median([b for _, b in values]))))
+
+    def close(self):
+        """End the standstills still open at the end of the drive."""
+        for i, k in list(self._at_line):
+            self._close_line_stop(i, k)
 
     # ---- standstill, deadlock ----------------------------------------------------------------
     def _standstill(self, t, poses, speeds, stop_reasons, lanes):
@@ -489,7 +515,8 @@ def score_bag(bags, city_map, cars, config: CityEvalConfig, vehicle=None, run_wa
     if loop_rates:
         result["checks"]["every_car_kept_its_loop_rate"] = all(
             r.get("autonomy/cmd_raw", 0.0) >= MIN_AUTONOMY_HZ and
-            (not config.camera or r.get("lane_lines", 0.0) >= MIN_LANE_LINES_HZ) for r in loop_rates.values())
+            (not config.camera or r.get("lane_lines", 0.0) >= MIN_LANE_LINES_SHARE * config.camera_rate)
+            for r in loop_rates.values())
         result["passed"] = all(result["checks"].values())
     result["stop_reasons_recorded"] = have_status
     result["not_scored"] = {}
@@ -512,6 +539,14 @@ def summarize(monitor, config, tracks, duration_s, collisions, departures, desti
     names, modes = monitor.names, monitor.modes
     nominal = {nm for nm, m in zip(names, modes) if m == "nominal"}
     collisions = [dict(c, nominal_pair=all(nm in nominal for nm in c["cars"])) for c in collisions]
+    monitor.close()
+    front = np.array([b for nm, b in monitor.line_stops if nm in nominal]) * 100
+    line_stops = {"standstills": int(len(front)),
+                  "front_before_line_cm_p50": round(float(np.median(front)), 2) if len(front) else None,
+                  "front_before_line_cm_p10": round(float(np.percentile(front, 10)), 2) if len(front) else None,
+                  "front_before_line_cm_min": round(float(front.min()), 2) if len(front) else None,
+                  "past_the_line": int(np.count_nonzero(front < 0)),
+                  "planned_cm": round(100 * monitor.stop_point_m, 2) if monitor.stop_point_m is not None else None}
     cars = {}
     for i, nm in enumerate(names):
         poses = np.asarray(tracks[nm], float)
@@ -551,6 +586,7 @@ def summarize(monitor, config, tracks, duration_s, collisions, departures, desti
         "longest_fleet_standstill_not_at_a_light_s": round(monitor.fleet_longest_still, 2),
         "stuck_cars": len(stuck),
         "longest_standstill_s": round(max(monitor.longest_still), 2),
+        "line_stops_nominal": line_stops,
         "red_light_violations_nominal": len(red),
         "yellow_violations_nominal": len(yellow),
         "red_light_violations_all": len(monitor.red_violations),
@@ -594,6 +630,8 @@ def config_command(config: CityEvalConfig) -> str:
         cmd += f" --rtf {config.rtf:g}"
     if config.live and config.wall_clock:
         cmd += " --wall-clock"
+    if config.live and config.camera and config.camera_rate != 15.0:
+        cmd += f" --camera-rate {config.camera_rate:g}"
     if config.live and not config.camera:
         cmd += " --no-camera"
     if tuple(config.modes) != ("nominal",):
@@ -632,6 +670,12 @@ def markdown(result: dict) -> str:
     if "signal_state_rate_hz" in o:
         lines += ["Recorded signal_state rate (Hz): " + ", ".join(f"{k} {v:.2f}" for k, v in
                                                                 o["signal_state_rate_hz"].items()) + ".", ""]
+    stops = o.get("line_stops_nominal")
+    if stops and stops["standstills"]:
+        lines += [f"Nominal cars standing at a light's stop line: {stops['standstills']} standstills, front bumper "
+                  f"p50 {stops['front_before_line_cm_p50']:.1f} cm before the line (planned "
+                  f"{stops['planned_cm']:.1f} cm), p10 {stops['front_before_line_cm_p10']:.1f} cm, min "
+                  f"{stops['front_before_line_cm_min']:.1f} cm; {stops['past_the_line']} past the line.", ""]
     if o.get("loop_rate_hz"):
         by_topic = {}
         for rates in o["loop_rate_hz"].values():

@@ -30,6 +30,8 @@ def add_arguments(parser):
                         help="comma-separated mode per car (the last one repeats); default nominal")
     parser.add_argument("--minutes", type=float, default=5.0, help="sim minutes to drive (default 5)")
     parser.add_argument("--rtf", type=float, default=None, help="sim seconds per wall second (default 1; live only)")
+    parser.add_argument("--camera-rate", type=float, default=None,
+                        help="live only: Hz of each car's SIL camera (default 15, the camera_sim default)")
     parser.add_argument("--wall-clock", action="store_true",
                         help="live only: run every node on the wall clock, as the cars do on hardware (no /clock, "
                              "no lockstep; --rtf 1 only). Default: sim time, with the clock held for lagging cars")
@@ -91,7 +93,8 @@ def run_batch(args) -> int:
     from minicity_experiments.city_eval import CityEvalConfig, markdown, run_city_eval
 
     live_only = [flag for flag, given in (("--rtf", args.rtf is not None), ("--no-camera", args.no_camera),
-                                          ("--out", args.out is not None), ("--wall-clock", args.wall_clock)) if given]
+                                          ("--out", args.out is not None), ("--wall-clock", args.wall_clock),
+                                          ("--camera-rate", args.camera_rate is not None)) if given]
     if live_only:
         raise SystemExit(f"minicity drive-eval: {', '.join(live_only)} only apply to the live SIL, not to --batch")
     _check_outputs(args)
@@ -142,7 +145,7 @@ def run_live_city(args) -> int:
     config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
                             detector=model, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s, live=True,
                             rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera,
-                            wall_clock=args.wall_clock)
+                            wall_clock=args.wall_clock, camera_rate=15.0 if args.camera_rate is None else args.camera_rate)
     try:
         city_map = config.check()
     except ValueError as exc:
@@ -160,7 +163,8 @@ def run_live_city(args) -> int:
     errors = []
     bags = run_sil_session(cars, config.minutes * 60.0, out / "drive", rtf=config.rtf, seed=config.seed,
                            map_name=config.map_name, camera=config.camera, intersection={"model": model},
-                           progress=progress, callback_errors=errors, sim_time=not config.wall_clock)
+                           progress=progress, callback_errors=errors, sim_time=not config.wall_clock,
+                           camera_rate=config.camera_rate)
     wall_s = time.perf_counter() - started
     result = score_bag(bags, city_map, cars, config, run_wall_s=wall_s)
     result["callback_errors"] = errors
