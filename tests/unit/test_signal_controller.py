@@ -134,8 +134,11 @@ def test_each_detector_watches_its_own_box_and_warns_its_own_entrance_zones(city
     assert i1.out_of_range.get("wait2", 0) > 0 and "wait2" not in i1.online.vehicles
     assert i2.out_of_range.get("fast", 0) > 0 and "fast" not in i2.online.vehicles
     assert not any(o.warnings for o in outs["I2"]) and not any(o.flagged for o in outs["I2"])
-    # the out-of-range poses are not counted as bad ones in the heartbeat
-    assert "wait2" not in i1.status(14.0).dropped and i1.status(14.0).ready
+    # the out-of-range poses are neither bad ones nor a car the heartbeat waits for; it waits for
+    # wait1 only, standing in I1's zone and not judged before it has stood standing_clear_ticks
+    st = i1.status(14.0)
+    assert "wait2" not in st.dropped and "wait2" not in st.current
+    assert st.windowed == ("fast", "wait1") and st.judged == ("fast",) and not st.ready
     # with no radius, I2's detector sees the fast car too but it is no threat to I2 (3 m of its box)
     wide = {"I2": DetectorStep.from_params(StubDetector(), load_detector_params(intersection_id="I2",
                                                                                    watch_radius_m=0.0),
