@@ -13,8 +13,8 @@ demo: setup  ## the main job in SIL: city, cars, intersection manager, live stat
 	@$(ENV) && python scripts/demo.py
 
 # Two pytest workers (pytest-xdist), each module whole on one worker (tests/conftest.py's scheduler).
-# The closed-loop sessions with cameras at x1 (modules marked xdist_group("live_sil")) run one after
-# another on one worker while the other runs the lighter tests: two of them at once would share
+# The closed-loop sessions with cameras at x1 and the hardware drivers' real-time deadlines (modules
+# marked xdist_group("live_sil")) run one after another on one worker while the other runs the lighter tests: two of them at once would share
 # this 2-core machine's CPU and fall behind real time.
 XDIST := -n 2
 

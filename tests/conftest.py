@@ -22,8 +22,8 @@ def _xdist_group_of(path: Path):
 def pytest_xdist_make_scheduler(config, log):
     """Under pytest-xdist (``make test``: ``-n 2``) a module runs whole on one worker, so its
     module-scoped fixtures (a recorded session, a launched intersection computer) start once, and
-    the modules marked ``xdist_group("live_sil")`` (closed-loop sessions with cameras at x1) run one
-    after another on one worker. xdist's own ``--dist loadgroup`` cannot do this with pytest 9: it
+    the modules marked ``xdist_group("live_sil")`` (closed-loop sessions with cameras at x1, and the
+    hardware drivers' real-time deadlines) run one after another on one worker. xdist's own ``--dist loadgroup`` cannot do this with pytest 9: it
     renames ``item._nodeid``, which pytest 9 no longer reads. The controller never collects, so the
     group is read from the module's source."""
     from xdist.scheduler import LoadScopeScheduling

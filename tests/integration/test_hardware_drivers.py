@@ -23,7 +23,10 @@ from minicity_hardware.msg import VescStateStamped
 from minicity_hardware.natnet import RigidBody
 from minicity_msgs.msg import LaneLines
 
-pytestmark = pytest.mark.ros
+# the VESC driver's 0.25 s brake deadline is real time: these run in the group of the closed-loop
+# x1 sessions (one after another on one worker), never beside one of them on this 2-core machine
+# (a CI run measured the brake 0.257 s after the last command while a 2-car city session ran)
+pytestmark = [pytest.mark.ros, pytest.mark.xdist_group("live_sil")]
 TEST_DATA = Path(__file__).resolve().parents[1] / "data"
 CAR1 = load_params_yaml(vesc.VescParams, CONFIG_DIR / "cars" / "car1" / "vesc.yaml")
 
