@@ -27,7 +27,8 @@ curvature_preview: 0.8       # m ahead over which the tightest curvature sets th
 stop_decel: 0.4              # m/s^2, comfortable deceleration for stop lines and cars ahead
 yellow_decel: 0.5            # m/s^2, signal: on yellow the car stops if it can at this deceleration after stop_lag, else it drives on (also the braking for red)
 stop_lag: 0.45               # s, the car keeps its speed this long before braking takes effect (0.15 s command delay + 0.3 s speed lag)
-stop_line_margin: 0.45       # m, the pose (rear axle) stops this far before the stop line (front bumper ~0.42 m ahead)
+stop_line_margin: 0.50       # m, the pose (rear axle) stops this far before the stop line: the front bumper (0.42 m ahead) 8 cm before it (default 0.50; 0.45 left 3 cm, and loaded live loops overshot it by up to 10 cm: README, live SIL city)
+yield_line_margin: 0.45      # m, the same at a roundabout's yield line (default 0.45: the gap acceptance at the merge point is tuned to it)
 stop_tolerance: 0.06         # m, within this of the stop point counts as stopped at the line
 stop_dwell: 1.0              # s, all-way-stop: wait at least this long at the line
 stop_dwell_jitter: 0.5       # s, extra random wait U[0, jitter] (breaks ties between cars)

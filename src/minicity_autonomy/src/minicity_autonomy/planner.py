@@ -81,7 +81,8 @@ class PlannerParams:
     stop_decel: float = 0.4
     yellow_decel: float = 0.5
     stop_lag: float = 0.45
-    stop_line_margin: float = 0.45
+    stop_line_margin: float = 0.50
+    yield_line_margin: float = 0.45
     stop_tolerance: float = 0.06
     stop_dwell: float = 1.0
     stop_dwell_jitter: float = 0.5
@@ -127,6 +128,8 @@ class PlannerParams:
                                  f"got {self.mission_kind!r}")
         if self.mission_destinations < 1:
             raise ParameterError(f"{origin}: 'mission_destinations' must be >= 1")
+        if not (self.stop_line_margin > 0 and self.yield_line_margin > 0):
+            raise ParameterError(f"{origin}: 'stop_line_margin' and 'yield_line_margin' must be > 0 m")
         if self.yellow_decel <= 0 or self.stop_decel <= 0:
             raise ParameterError(f"{origin}: 'stop_decel' and 'yellow_decel' must be > 0 m/s^2")
         if (not isinstance(self.route_turns, (list, tuple)) or not self.route_turns
@@ -843,7 +846,7 @@ class Planner:
         entry = self._roundabout_entry_ahead(lane.id, s) if lane.kind == "road" else None
         if not p.ignore_traffic_rules and entry is not None:
             rb, rb_entry, dist_yield = entry
-            to_yield_point = dist_yield - p.stop_line_margin
+            to_yield_point = dist_yield - p.yield_line_margin
             hold = self._roundabout_hold(rb, rb_entry, to_yield_point, (x, y, yaw), cars_bl)
             if hold:
                 v_stop = self._stop_speed(to_yield_point) if to_yield_point > p.stop_tolerance else 0.0
