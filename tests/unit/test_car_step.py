@@ -61,7 +61,6 @@ def test_batch_planner_sees_mocap_and_stamped_perception_not_ground_truth(city, 
     assert len(mine) == pytest.approx(12.0 / 0.05, abs=2)
     off = mp.body_offset_x_m
     blind = errors = 0
-    raw_error, predicted_error = [], []
     for t, pose, cars, pose_stamp, perception_stamp, speed in mine:
         seen = [f for f in fed if f[0] <= t + 1e-9 and f[1]]
         last_t, _, (bx, by, byaw) = seen[-1] if seen else (None, None, (0, 0, 0))
@@ -69,22 +68,16 @@ def test_batch_planner_sees_mocap_and_stamped_perception_not_ground_truth(city, 
             blind += 1
             assert last_t is None or t - last_t > 0.5 - 1e-9     # only when the mocap has been silent
             continue
-        # the last visible mocap body pose, moved to the rear axle, with its stamp, predicted forward
-        # over its age along its heading at the measured speed
+        # exactly the last visible mocap body pose, moved to the rear axle, with its stamp
         assert pose_stamp == pytest.approx(last_t)
-        raw = np.array([bx - off * math.cos(byaw), by - off * math.sin(byaw)])
-        ahead = (np.asarray(pose[:2]) - raw) @ (math.cos(byaw), math.sin(byaw))
-        assert ahead == pytest.approx((speed or 0.0) * min(t - last_t, 0.3), abs=1e-3)
+        np.testing.assert_allclose(pose, (bx - off * math.cos(byaw), by - off * math.sin(byaw), byaw), atol=1e-12)
         gt = truth[round(t, 6)]
         errors += np.hypot(pose[0] - gt[0], pose[1] - gt[1]) > 1e-4   # the noise, not the truth
-        raw_error.append(np.hypot(*(raw - gt[:2])))
-        predicted_error.append(np.hypot(pose[0] - gt[0], pose[1] - gt[1]))
         # perception: the last 10 Hz report's stamp (the sim node's rate), the car ahead compensated
         assert perception_stamp in perception_t or perception_stamp == -math.inf
         assert perception_stamp <= t + 1e-9
         assert speed is None or math.isfinite(speed)
     assert blind > 0                                  # dropouts longer than the timeout were felt
-    assert np.mean(predicted_error) < 0.85 * np.mean(raw_error)   # the prediction makes up for the latency
     assert errors > 0.9 * (len(mine) - blind)         # practically never the ground truth
     gaps = np.diff([f[0] for f in fed if f[1]])
     assert gaps.max() > 0.5                           # the dropouts were in the fed stream

@@ -38,27 +38,3 @@ def test_pose_at_looks_up_the_recent_past_only():
     assert loc.pose_at(2.505)[0] == pytest.approx(0.75, abs=1e-9)      # the latest pose not newer
     assert loc.pose_at(1.0) is None                                    # older than history_s
     assert loc.pose_at(3.6) is None                                    # newer than timeout after the last
-
-
-def test_pose_is_predicted_over_its_age_along_the_arc():
-    loc = MocapLocalization(body_offset_x=0.0, speed_window=0.1, timeout=0.5, max_prediction=0.3)
-    radius, v = 1.0, 0.3                          # a left circle of 1 m at 0.3 m/s, 100 Hz
-    for k in range(100):
-        t = k * 0.01
-        a = v * t / radius
-        loc.update(t, radius * math.sin(a), radius * (1 - math.cos(a)), a)
-    t_last = 0.99
-    for age in (0.05, 0.2):
-        x, y, yaw = loc.pose(t_last + age)
-        a = v * (t_last + age) / radius
-        assert math.hypot(x - radius * math.sin(a), y - radius * (1 - math.cos(a))) < 2e-3   # where it is now
-        assert yaw == pytest.approx(a, abs=5e-3)
-    x, y, _ = loc.pose(t_last + 0.45)                # the prediction stops at max_prediction
-    a = v * (t_last + 0.3) / radius
-    assert math.hypot(x - radius * math.sin(a), y - radius * (1 - math.cos(a))) < 3e-3
-    plain = MocapLocalization(body_offset_x=0.0, timeout=0.5)        # max_prediction 0: as received
-    plain.update(0.0, 0.0, 0.0, 0.0)
-    plain.update(0.1, 0.03, 0.0, 0.0)
-    assert plain.pose(0.3) == (0.03, 0.0, 0.0)
-    with pytest.raises(ValueError, match="max_prediction"):
-        MocapLocalization(timeout=0.5, max_prediction=0.6)

@@ -45,17 +45,12 @@ DRIVING = "driving"
 class LocalizationParams:
     body_offset_x: float = 0.165   # m, mocap rigid-body origin ahead of base_link (rear axle)
     speed_window: float = 0.1      # s, speed from the pose this long ago
-    max_prediction: float = 0.3    # s, the pose is predicted forward over at most this much of its age
 
     def validate(self, origin: str):
-        require_finite(origin, body_offset_x=self.body_offset_x, speed_window=self.speed_window,
-                       max_prediction=self.max_prediction)
+        require_finite(origin, body_offset_x=self.body_offset_x, speed_window=self.speed_window)
         if not self.speed_window > 0:
             raise ParameterError(f"{origin}: 'speed_window' must be > 0 s, got {self.speed_window!r}")
-        if not self.max_prediction >= 0:
-            raise ParameterError(f"{origin}: 'max_prediction' must be >= 0 s, got {self.max_prediction!r}")
         self.body_offset_x, self.speed_window = float(self.body_offset_x), float(self.speed_window)
-        self.max_prediction = float(self.max_prediction)
 
 
 @dataclass
@@ -155,9 +150,8 @@ class CarStep:
 
     def _reset_sensing(self):
         loc = self.params.localization
-        timeout = self.params.planner.localization_timeout
-        self.localization = MocapLocalization(loc.body_offset_x, loc.speed_window, timeout,
-                                              max_prediction=min(loc.max_prediction, timeout))
+        self.localization = MocapLocalization(loc.body_offset_x, loc.speed_window,
+                                              self.params.planner.localization_timeout)
         self.perceived = PerceivedCars()
 
     # ---- inputs -------------------------------------------------------------------------------

@@ -3,28 +3,20 @@
 The mocap rigid body sits ``body_offset_x`` ahead of base_link (the rear axle centre); the speed is
 estimated from the pose ``speed_window`` seconds ago, long enough that 1 mm of mocap noise does
 not swamp it. A stale or missing pose makes :meth:`pose` return None, so the planner stops.
-:meth:`pose` predicts the last pose forward over its age (up to ``max_prediction``) at the
-measured speed and yaw rate: mocap latency and a loaded computer make a pose tens of ms old by the
-tick that plans on it, and a car that brakes for a stop line on where it was stops late.
 :meth:`pose_at` looks up where the car was up to ``history_s`` ago (to place what a sensor saw
 then, see :mod:`minicity_autonomy.perceived`).
 """
 import collections
 import math
 
-from minicity_common.geometry import wrap_angle_scalar
-
 
 class MocapLocalization:
     def __init__(self, body_offset_x: float = 0.165, speed_window: float = 0.1, timeout: float = 0.5,
-                 history_s: float = 1.0, max_prediction: float = 0.0):
+                 history_s: float = 1.0):
         if not speed_window > 0 or not timeout > 0 or not history_s > 0:
             raise ValueError("localization: speed_window, timeout and history_s must be > 0 s")
-        if not 0.0 <= max_prediction <= timeout:
-            raise ValueError(f"localization: max_prediction must be in [0, timeout={timeout}] s, got {max_prediction!r}")
         self.body_offset_x, self.speed_window, self.timeout = float(body_offset_x), float(speed_window), float(timeout)
-        self.history_s, self.max_prediction = float(history_s), float(max_prediction)
-        self.yaw_rate = 0.0
+        self.history_s = float(history_s)
         self._history = collections.deque()
         self._past = collections.deque()       # (t, x, y, yaw) of base_link over the last history_s
         self.speed = None
@@ -46,26 +38,14 @@ class MocapLocalization:
         if t - t0 >= 0.5 * self.speed_window:
             d = (bx - x0) * math.cos(yaw) + (by - y0) * math.sin(yaw)   # signed: reverse is negative
             self.speed = d / (t - t0)
-            self.yaw_rate = wrap_angle_scalar(yaw - self._history[0][3]) / (t - t0)
         return True
 
     def pose(self, now: float):
-        """(x, y, yaw) of base_link in world at ``now``: the last pose predicted forward over its age
-        (at most ``max_prediction`` s) along an arc of the measured speed and yaw rate; None when
-        there is no pose newer than the timeout."""
+        """(x, y, yaw) of base_link in world, or None when there is no pose newer than the timeout."""
         if not self._history or now - self._history[-1][0] > self.timeout:
             return None
-        t, x, y, yaw = self._history[-1]
-        age = min(now - t, self.max_prediction)
-        if age <= 0.0 or self.speed is None:
-            return x, y, yaw
-        heading = yaw + 0.5 * self.yaw_rate * age      # the chord of the arc
-        return (x + self.speed * age * math.cos(heading), y + self.speed * age * math.sin(heading),
-                wrap_angle_scalar(yaw + self.yaw_rate * age))
-
-    def age(self, now: float):
-        """s since the last pose's stamp, or None without one."""
-        return now - self._history[-1][0] if self._history else None
+        _, x, y, yaw = self._history[-1]
+        return x, y, yaw
 
     def pose_at(self, t: float):
         """(x, y, yaw) of base_link at time ``t`` (the latest pose not newer than t), or None if t is
