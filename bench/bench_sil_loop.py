@@ -218,35 +218,53 @@ def measure_in_subprocess(cars, seconds=SECONDS, map_name="minicity", launch_arg
 
 def keeps_real_time(s, camera_rate=15.0) -> bool:
     """Every car's loop keeps its rate at x1: autonomy 20 Hz, lane lines >= 0.9 of the camera's,
-    mocap >= 95 of 100 Hz (the rates, not the ages: this process's own subscriber falls behind
-    first, and its backlog shows in the ages it measures)."""
+    the world's ground truth >= 0.95 of its rate (the rates, not the ages: this process's own
+    subscriber falls behind first, and its backlog shows in the ages it measures)."""
+    from minicity_common.params import load_params_yaml
+    from minicity_sim.node_params import SimNodeParams
+    sim_yaml = Path(__file__).resolve().parents[1] / "src" / "minicity_sim" / "config" / "sim.yaml"
+    truth_rate = load_params_yaml(SimNodeParams, sim_yaml, "sim").ground_truth_rate
     rates = s["min_rates_hz"]
-    return rates["cmd_raw"] >= 19.0 and rates["lane_lines"] >= 0.9 * camera_rate and rates["pose"] >= 95.0
+    return (rates["cmd_raw"] >= 19.0 and rates["lane_lines"] >= 0.9 * camera_rate
+            and rates["pose"] >= 0.95 * truth_rate)
+
+
+# the live evaluation's configuration (README "Live SIL city"): what 6 cars need on a 2-core machine
+REDUCED = {"camera_rate": "10", "mocap_rate": "50"}
+
+
+def _rows(name, r, s):
+    rows = [
+        {"benchmark": name, "metric": "autonomy tick period p99 (worst car)", "value": s["tick_period_p99_ms"], "unit": "ms", "target": "< 75 (20 Hz)"},
+        {"benchmark": name, "metric": "autonomy/cmd_raw rate (slowest car)", "value": s["min_rates_hz"]["cmd_raw"], "unit": "Hz", "target": ">= 19"},
+        {"benchmark": name, "metric": "lane_lines age p99 (worst car)", "value": s["lane_lines_age_p99_ms"], "unit": "ms", "target": ""},
+        {"benchmark": name, "metric": "ground-truth pose age p99 at this probe (worst car)", "value": s["pose_age_p99_ms"], "unit": "ms", "target": ""},
+        {"benchmark": name, "metric": "mux command age p99 at the sim (worst car)", "value": s["ackermann_cmd_age_p99_ms"], "unit": "ms", "target": ""},
+        {"benchmark": name, "metric": "lane_lines rate (slowest car)", "value": s["min_rates_hz"]["lane_lines"], "unit": "Hz", "target": ">= 0.9 x camera rate"},
+        {"benchmark": name, "metric": "lateral offset p99 (worst car)", "value": s["lateral_p99_cm"], "unit": "cm", "target": "<= 1.8"},
+        {"benchmark": name, "metric": "CPU, all nodes", "value": s["cpu_total_percent"], "unit": "% of a core", "target": "< 200"},
+        {"benchmark": name, "metric": "load average (1 min) at the start", "value": s["load"][0], "unit": "", "target": ""},
+    ]
+    cars = r["cars"]
+    return rows + [{"benchmark": name, "metric": f"CPU {kind}", "value": value, "unit": "% of a core", "target": ""}
+                   for kind, value in _per_node_kind(r["cpu_percent"], cars).items() if value >= 0.5]
 
 
 def bench():
-    rows, kept, ok = [], 0, True
-    for cars in (2, 3, 4, 6):
-        r = measure_in_subprocess(cars, map_name="city")
-        s = summary(r)
-        ok = ok and keeps_real_time(s)      # this many and every smaller fleet measured
-        if ok:
-            kept = cars
-        name = f"live SIL city x1, {cars} cars (camera + lane detection, 3 intersection computers)"
-        rows += [
-            {"benchmark": name, "metric": "autonomy tick period p99 (worst car)", "value": s["tick_period_p99_ms"], "unit": "ms", "target": "< 75 (20 Hz)"},
-            {"benchmark": name, "metric": "lane_lines age p99 (worst car)", "value": s["lane_lines_age_p99_ms"], "unit": "ms", "target": ""},
-            {"benchmark": name, "metric": "pose age p99 (worst car)", "value": s["pose_age_p99_ms"], "unit": "ms", "target": ""},
-            {"benchmark": name, "metric": "mux command age p99 at the sim (worst car)", "value": s["ackermann_cmd_age_p99_ms"], "unit": "ms", "target": ""},
-            {"benchmark": name, "metric": "lane_lines rate (slowest car)", "value": s["min_rates_hz"]["lane_lines"], "unit": "Hz", "target": ">= 0.9 x camera rate"},
-            {"benchmark": name, "metric": "lateral offset p99 (worst car)", "value": s["lateral_p99_cm"], "unit": "cm", "target": "<= 1.8"},
-            {"benchmark": name, "metric": "CPU, all nodes", "value": s["cpu_total_percent"], "unit": "% of a core", "target": "< 200"},
-            {"benchmark": name, "metric": "load average (1 min) at the start", "value": s["load"][0], "unit": "", "target": ""},
-        ]
-        rows += [{"benchmark": name, "metric": f"CPU {kind}", "value": value, "unit": "% of a core", "target": ""}
-                 for kind, value in _per_node_kind(r["cpu_percent"], cars).items() if value >= 0.5]
-    rows.append({"benchmark": "live SIL city x1", "metric": "largest number of cars measured that keeps real time",
-                 "value": kept, "unit": "cars", "target": ">= 6 (issue 15)"})
+    rows = []
+    for label, args, counts in (("", {}, (2, 3, 4, 6)),
+                                (", camera 10 Hz, mocap 50 Hz", REDUCED, (4, 6))):
+        kept, ok = 0, True
+        camera_rate = float(args.get("camera_rate", 15.0))
+        for cars in counts:
+            r = measure_in_subprocess(cars, map_name="city", launch_args=args)
+            s = summary(r)
+            ok = ok and keeps_real_time(s, camera_rate)      # this many and every smaller fleet measured
+            if ok:
+                kept = cars
+            rows += _rows(f"live SIL city x1, {cars} cars (camera + lane detection, 3 intersection computers{label})", r, s)
+        rows.append({"benchmark": f"live SIL city x1{label}", "metric": "largest number of cars measured that keeps real time",
+                     "value": kept, "unit": "cars", "target": ">= 6 (issue 15)"})
     return rows
 
 

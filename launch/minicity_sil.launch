@@ -17,6 +17,7 @@
   <arg name="seed" default="0"/>
   <arg name="camera" default="true"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
+  <arg name="mocap_rate" default="100" doc="Hz of each car's mocap pose (a divisor of the sim's 100 Hz step rate)"/>
   <arg name="camera_intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="calibration of the SIL cameras, rendered and detected at its size"/>
   <arg name="record" default="false" doc="also record the session with record.launch"/>
   <arg name="prefix" default="$(env HOME)/minicity_bags/sil"/>
@@ -35,6 +36,7 @@
     <arg name="seed" value="$(arg seed)"/>
     <arg name="camera" value="$(arg camera)"/>
     <arg name="camera_rate" value="$(arg camera_rate)"/>
+    <arg name="mocap_rate" value="$(arg mocap_rate)"/>
     <arg name="intrinsics" value="$(arg camera_intrinsics)"/>
     <arg name="lockstep" value="$(arg lockstep)"/>
   </include>

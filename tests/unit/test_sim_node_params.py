@@ -82,6 +82,8 @@ def test_sim_node_params_from_a_rosparam_dict():
     ({"clock_rate": 30.0}, r"'clock_rate' must divide the step rate 1/dt = 100 Hz"),
     ({"clock_rate": 200.0}, r"'clock_rate' must divide"),
     ({"clock_rate": 0.0}, r"'clock_rate' must divide"),
+    ({"cpu_priority": -21}, r"/minicity_sim: 'cpu_priority' must be an integer nice value in \[-20, 19\]"),
+    ({"cpu_priority": 2.5}, r"'cpu_priority' must be an integer"),
 ])
 def test_bad_sim_node_params_are_named(change, message):
     with pytest.raises(ValueError, match=message):
@@ -128,3 +130,27 @@ def test_car_names():
     assert car_names(2, "x") == ["car1", "car2"] and car_names(["a"], "x") == ["a"]
     with pytest.raises(ParameterError, match="x: 'cars'"):
         car_names(True, "x")
+
+
+def test_raise_cpu_priority_sets_the_session_autogroup_and_the_process():
+    """The SIL world and cameras outrank the car nodes on a saturated machine: with autogroup each
+    roslaunch session is scheduled as one, so the session's group is raised, not only the process."""
+    import os
+    import subprocess
+    import sys
+    code = ("import os; from minicity_common.rosutil import raise_cpu_priority; r = raise_cpu_priority(-5); "
+            "print(repr(r)); print(os.getpriority(os.PRIO_PROCESS, 0)); "
+            "print(open('/proc/self/autogroup').read().strip() if os.path.exists('/proc/self/autogroup') else 'none')")
+    out = subprocess.run(["setsid", sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    why, nice, autogroup = out.stdout.strip().splitlines()[-3:]
+    if os.geteuid() == 0:
+        assert why == "None" and nice == "-5"
+        assert autogroup == "none" or autogroup.endswith("nice -5")
+    else:
+        assert "could not set cpu_priority -5" in why
+    with open("/proc/self/autogroup") if os.path.exists("/proc/self/autogroup") else open(os.devnull) as f:
+        assert "nice -5" not in f.read()           # the test's own session is untouched
+    from minicity_common.rosutil import raise_cpu_priority
+    with pytest.raises(ValueError, match=r"\[-20, 19\]"):
+        raise_cpu_priority(30)

@@ -8,6 +8,8 @@ dt: 0.01                 # s, world step (default 0.01 = 100 Hz; a multiple of v
 real_time_factor: 1.0    # sim s per wall s on sim time (default 1.0; 0 = as fast as possible)
 clock_rate: 100.0        # Hz, /clock messages on sim time, every node receives each (default 100 = every step;
                          # must divide 1/dt; timers on sim time fire on these ticks)
+ground_truth_rate: 50.0  # Hz, /<car>/ground_truth/pose (the SIL cameras render from the latest; recordings score it on a 50 ms grid);
+                         # must divide 1/dt (default 50: half the mocap rate, fewer messages for the cameras and rosbag)
 perception:              # the lidar stand-in: other cars a car's own sensors see
   range_m: 3.5           # m, sensing range (default 3.0; 3.5 covers the box and the other stop lines from a stop line, which the all-way stop needs)
   fov_rad: 2.1           # rad, full field of view centred ahead (default 2.1, about 120 deg)
@@ -18,3 +20,6 @@ lockstep:                # sim time only: hold the clock while a car's stamped o
   max_lag_s: 0.2         # s of sim time a car's output may lag the clock before the clock waits (default 0.2)
   max_wait_s: 1.0        # s of wall time the clock waits for one silent topic before going on without it (default 1.0)
   topics: [lane_lines, autonomy/cmd_raw]   # per-car topics (header stamp first) waited for (default these two)
+cpu_priority: -10        # nice value (-20..19) of this node's scheduling group (autogroup and process): the world and mocap stand in
+                         # for hardware that does not share the cars' computers, so they come first on a saturated SIL machine; 0 = leave it;
+                         # needs root or CAP_SYS_NICE, else a warning (default -10)

@@ -3,6 +3,7 @@
 The only module of the libraries that imports rospy; nodes use it so the libraries stay ROS-free.
 """
 import math
+import os
 import warnings
 
 import rospy
@@ -69,7 +70,6 @@ def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0, bef
     ``respawn`` brings the node back registered and configured. A master that is merely
     unreachable (being restarted) is waited for. ``before_exit``: called first (a motor driver
     brakes there, since ``os._exit`` runs no shutdown hooks)."""
-    import os
     import threading
     import time
 
@@ -113,6 +113,35 @@ def one_numeric_thread() -> None:
         sys.modules["cv2"].setNumThreads(1)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
+
+
+def raise_cpu_priority(nice: int):
+    """Give the calling node's scheduling group the CPU priority ``nice`` (-20..19, lower first;
+    0 = leave it) and log the outcome.
+
+    For nodes that stand in for hardware (the SIL world and mocap, its cameras): on the real city
+    they do not share the cars' computers, so on a saturated SIL machine they must not queue behind
+    the car software they feed (measured, 6 cars: the world fell 0.1-1.5 s behind the wall clock and
+    the cars planned on poses 0.3-0.7 s old). Linux with autogroup (the default) shares the CPU
+    fairly between sessions and roslaunch starts each node in a session of its own, so a process's
+    nice value alone would only rank it within that session: the session's autogroup is set too
+    (/proc/self/autogroup). Returns None when applied, else why not (raising a priority needs root
+    or CAP_SYS_NICE)."""
+    if isinstance(nice, bool) or not isinstance(nice, int) or not -20 <= nice <= 19:
+        raise ValueError(f"cpu priority must be an integer nice value in [-20, 19], got {nice!r}")
+    if nice == 0:
+        return None
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+        if os.path.exists("/proc/self/autogroup"):
+            with open("/proc/self/autogroup", "w") as f:
+                f.write(str(nice))
+    except OSError as exc:
+        why = f"could not set cpu_priority {nice} ({exc}); on a saturated machine it may fall behind the cars"
+        rospy.logwarn(f"{rospy.get_name()}: {why}")
+        return why
+    rospy.loginfo(f"{rospy.get_name()}: cpu_priority nice {nice}")
+    return None
 
 
 def serialized_by(lock):

@@ -76,6 +76,7 @@ class CityEvalConfig:
     camera: bool = True                  # live: camera rendering and lane detection in the loop
     wall_clock: bool = False             # live: every node on the wall clock (no /clock, no lockstep; rtf 1)
     camera_rate: float = 15.0            # live: Hz of each car's SIL camera
+    mocap_rate: float = 100.0            # live: Hz of each car's mocap pose (a divisor of the sim's 100 Hz steps)
 
     def check(self):
         """ValueError naming the argument when one is out of range; the map must load."""
@@ -83,13 +84,17 @@ class CityEvalConfig:
 
         if isinstance(self.cars, bool) or not isinstance(self.cars, int) or self.cars < 1:
             raise ValueError(f"--cars must be an integer >= 1, got {self.cars!r}")
-        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s", "rtf", "camera_rate"):
+        for name in ("minutes", "deadlock_s", "stuck_s", "moving_speed_mps", "light_delivery_s", "rtf", "camera_rate",
+                     "mocap_rate"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value!r}")
         if not (math.isfinite(self.yellow_margin_m) and self.yellow_margin_m >= 0):
             raise ValueError(f"--yellow-margin-m must be a finite number >= 0, got {self.yellow_margin_m!r}")
+        steps = 100.0 / self.mocap_rate
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"--mocap-rate must divide the simulator's 100 Hz step rate, got {self.mocap_rate!r}")
         if self.wall_clock and (not self.live or self.rtf != 1.0):
             raise ValueError(f"--wall-clock is for a live session at --rtf 1, got "
                              f"{'--rtf %g' % self.rtf if self.live else '--batch'}")
@@ -632,6 +637,8 @@ def config_command(config: CityEvalConfig) -> str:
         cmd += " --wall-clock"
     if config.live and config.camera and config.camera_rate != 15.0:
         cmd += f" --camera-rate {config.camera_rate:g}"
+    if config.live and config.mocap_rate != 100.0:
+        cmd += f" --mocap-rate {config.mocap_rate:g}"
     if config.live and not config.camera:
         cmd += " --no-camera"
     if tuple(config.modes) != ("nominal",):

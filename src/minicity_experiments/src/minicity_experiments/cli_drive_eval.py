@@ -32,6 +32,9 @@ def add_arguments(parser):
     parser.add_argument("--rtf", type=float, default=None, help="sim seconds per wall second (default 1; live only)")
     parser.add_argument("--camera-rate", type=float, default=None,
                         help="live only: Hz of each car's SIL camera (default 15, the camera_sim default)")
+    parser.add_argument("--mocap-rate", type=float, default=None,
+                        help="live only: Hz of each car's simulated mocap pose, a divisor of 100 (default 100, "
+                             "mocap.yaml's rate_hz)")
     parser.add_argument("--wall-clock", action="store_true",
                         help="live only: run every node on the wall clock, as the cars do on hardware (no /clock, "
                              "no lockstep; --rtf 1 only). Default: sim time, with the clock held for lagging cars")
@@ -94,7 +97,8 @@ def run_batch(args) -> int:
 
     live_only = [flag for flag, given in (("--rtf", args.rtf is not None), ("--no-camera", args.no_camera),
                                           ("--out", args.out is not None), ("--wall-clock", args.wall_clock),
-                                          ("--camera-rate", args.camera_rate is not None)) if given]
+                                          ("--camera-rate", args.camera_rate is not None),
+                                          ("--mocap-rate", args.mocap_rate is not None)) if given]
     if live_only:
         raise SystemExit(f"minicity drive-eval: {', '.join(live_only)} only apply to the live SIL, not to --batch")
     _check_outputs(args)
@@ -145,7 +149,8 @@ def run_live_city(args) -> int:
     config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
                             detector=model, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s, live=True,
                             rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera,
-                            wall_clock=args.wall_clock, camera_rate=15.0 if args.camera_rate is None else args.camera_rate)
+                            wall_clock=args.wall_clock, camera_rate=15.0 if args.camera_rate is None else args.camera_rate,
+                            mocap_rate=100.0 if args.mocap_rate is None else args.mocap_rate)
     try:
         city_map = config.check()
     except ValueError as exc:
@@ -164,7 +169,7 @@ def run_live_city(args) -> int:
     bags = run_sil_session(cars, config.minutes * 60.0, out / "drive", rtf=config.rtf, seed=config.seed,
                            map_name=config.map_name, camera=config.camera, intersection={"model": model},
                            progress=progress, callback_errors=errors, sim_time=not config.wall_clock,
-                           camera_rate=config.camera_rate)
+                           camera_rate=config.camera_rate, mocap_rate=config.mocap_rate)
     wall_s = time.perf_counter() - started
     result = score_bag(bags, city_map, cars, config, run_wall_s=wall_s)
     result["callback_errors"] = errors
@@ -207,7 +212,7 @@ def run(args) -> int:
         raise SystemExit(f"minicity drive-eval: --wall-clock runs at --rtf 1, got --rtf {rtf:g}")
     bags = run_sil_session(cars, args.minutes * 60.0, out / "drive", rtf=rtf, seed=args.seed,
                            map_name=args.map, camera=not args.no_camera, intersection=intersection,
-                           sim_time=not args.wall_clock)
+                           sim_time=not args.wall_clock, mocap_rate=100.0 if args.mocap_rate is None else args.mocap_rate)
     result = evaluate_bag(bags[0], load_map(args.map), [n for n, _ in cars])
     result.update(bag=recorded_path(bags[0]), minutes=args.minutes, modes=dict(cars), intersection=args.intersection)
     if args.intersection:

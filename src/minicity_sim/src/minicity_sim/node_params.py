@@ -25,6 +25,11 @@ def car_names(cars, origin: str) -> list:
     raise ParameterError(f"{origin}: 'cars' must be a count >= 1 or a list of names, got {cars!r}")
 
 
+def check_cpu_priority(nice, origin: str) -> None:
+    if isinstance(nice, bool) or not isinstance(nice, int) or not -20 <= nice <= 19:
+        raise ParameterError(f"{origin}: 'cpu_priority' must be an integer nice value in [-20, 19], got {nice!r}")
+
+
 @dataclass
 class PerceptionParams:
     """The lidar stand-in of ``nodes/sim``: other cars a car's own sensors see."""
@@ -51,14 +56,17 @@ class SimNodeParams:
     dt: float = 0.01                    # s, world step
     real_time_factor: float = 1.0       # sim s per wall s on sim time, 0 = as fast as possible
     clock_rate: float = 100.0           # Hz, /clock publications on sim time (a divisor of 1/dt)
+    ground_truth_rate: float = 50.0     # Hz, /<car>/ground_truth/pose (a divisor of 1/dt)
     spawn: list = field(default_factory=list)     # optional [lane_id, s] per car
     perception: PerceptionParams = field(default_factory=PerceptionParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     lockstep: LockstepParams = field(default_factory=LockstepParams)
+    cpu_priority: int = -10             # nice of the node's scheduling group, 0 = leave it
 
     def validate(self, origin: str = "sim") -> None:
         self.names = car_names(self.cars, origin)
+        check_cpu_priority(self.cpu_priority, origin)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"{origin}: 'seed' must be an integer >= 0, got {self.seed!r}")
         require_finite(origin, duration=self.duration, dt=self.dt, real_time_factor=self.real_time_factor)
@@ -71,6 +79,12 @@ class SimNodeParams:
             raise ParameterError(f"{origin}: 'clock_rate' must divide the step rate 1/dt = {1.0 / self.dt:g} Hz, "
                                  f"got {self.clock_rate!r}")
         self.clock_every = int(round(steps))
+        require_finite(origin, ground_truth_rate=self.ground_truth_rate)
+        steps = 1.0 / (self.ground_truth_rate * self.dt) if self.ground_truth_rate > 0 else 0.0
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+            raise ParameterError(f"{origin}: 'ground_truth_rate' must divide the step rate 1/dt = {1.0 / self.dt:g} Hz, "
+                                 f"got {self.ground_truth_rate!r}")
+        self.ground_truth_every = int(round(steps))
         if not isinstance(self.spawn, list) or not all(isinstance(s, (list, tuple)) and len(s) == 2
                                                       for s in self.spawn):
             raise ParameterError(f"{origin}: 'spawn' must be a list of [lane_id, s] per car, got {self.spawn!r}")
@@ -86,9 +100,11 @@ class CameraSimParams:
     map: str = "city"
     rate: float = 15.0                  # Hz, frames per car
     render: RenderParams = field(default_factory=RenderParams)
+    cpu_priority: int = 0             # nice of the node's scheduling group, 0 = leave it
 
     def validate(self, origin: str = "camera_sim") -> None:
         self.names = car_names(self.cars, origin)
+        check_cpu_priority(self.cpu_priority, origin)
         require_finite(origin, rate=self.rate)
         if self.rate <= 0:
             raise ParameterError(f"{origin}: 'rate' must be > 0 Hz, got {self.rate!r}")
