@@ -30,7 +30,8 @@ from pathlib import Path
 from types import SimpleNamespace
 
 FAULT_AT_S = 12.0
-END_S = 50.0     # a respawned detector warms up (10 s of windows) and judges the standing cars (10 s)
+END_S = 70.0     # a respawned detector starts (5-20 s under a loaded CI), warms up (10 s of windows) and judges
+                 # the standing cars (10 s); one CI run beside a live session had it not ready by 50 s
 THREAT_M = 3.0
 FRONT_M = 0.35     # rear axle to front bumper
 LENGTH_M = 0.5
