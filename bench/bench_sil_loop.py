@@ -230,7 +230,7 @@ def keeps_real_time(s, camera_rate=15.0) -> bool:
 
 
 # the live evaluation's configuration (README "Live SIL city"): what 6 cars need on a 2-core machine
-REDUCED = {"camera_rate": "10", "mocap_rate": "50"}
+REDUCED = {"camera_rate": "10", "mocap_rate": "50", "sim_cpu_priority": "-10"}
 
 
 def _rows(name, r, s):
@@ -252,7 +252,7 @@ def _rows(name, r, s):
 
 def bench():
     rows = []
-    for label, args, counts in (("", {}, (2, 3, 4, 6)),
+    for label, args, counts in (("", {"sim_cpu_priority": "-10"}, (2, 3, 4, 6)),
                                 (", camera 10 Hz, mocap 50 Hz", REDUCED, (4, 6))):
         kept, ok = 0, True
         camera_rate = float(args.get("camera_rate", 15.0))

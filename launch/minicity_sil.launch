@@ -18,6 +18,7 @@
   <arg name="camera" default="true"/>
   <arg name="camera_rate" default="15" doc="Hz per car"/>
   <arg name="mocap_rate" default="100" doc="Hz of each car's mocap pose (a divisor of the sim's 100 Hz step rate)"/>
+  <arg name="sim_cpu_priority" default="0" doc="nice of the sim's scheduling group (sil.launch)"/>
   <arg name="camera_intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="calibration of the SIL cameras, rendered and detected at its size"/>
   <arg name="record" default="false" doc="also record the session with record.launch"/>
   <arg name="prefix" default="$(env HOME)/minicity_bags/sil"/>
@@ -37,6 +38,7 @@
     <arg name="camera" value="$(arg camera)"/>
     <arg name="camera_rate" value="$(arg camera_rate)"/>
     <arg name="mocap_rate" value="$(arg mocap_rate)"/>
+    <arg name="sim_cpu_priority" value="$(arg sim_cpu_priority)"/>
     <arg name="intrinsics" value="$(arg camera_intrinsics)"/>
     <arg name="lockstep" value="$(arg lockstep)"/>
   </include>

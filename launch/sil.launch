@@ -12,6 +12,7 @@
   <arg name="camera_rate" default="15" doc="Hz per car"/>
   <arg name="clock_rate" default="100" doc="Hz of /clock on sim time (divides the 100 Hz step rate)"/>
   <arg name="mocap_rate" default="100" doc="Hz per car"/>
+  <arg name="sim_cpu_priority" default="0" doc="nice of the sim's scheduling group (config/sim.yaml cpu_priority); -10 keeps the world from lagging the wall clock on a saturated machine"/>
   <arg name="lockstep" default="false" doc="on sim time, hold the clock while a car's lane detection or autonomy lags it (config/sim.yaml lockstep)"/>
   <arg name="intrinsics" default="$(find minicity_sim)/config/camera/front_camera_320x240.yaml" doc="the SIL camera: front_camera.yaml binned to the lane detector's 320 px (car.launch sim:=true gives the detector the same file)"/>
   <arg name="extrinsics" default="$(find minicity_common)/config/camera/front_camera_mount.yaml"/>
@@ -29,6 +30,7 @@
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
     <param name="clock_rate" value="$(arg clock_rate)"/>
     <param name="mocap/rate_hz" value="$(arg mocap_rate)"/>
+    <param name="cpu_priority" value="$(arg sim_cpu_priority)"/>
     <param name="lockstep/enabled" value="$(arg lockstep)"/>
   </node>
 

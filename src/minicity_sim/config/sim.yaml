@@ -20,6 +20,7 @@ lockstep:                # sim time only: hold the clock while a car's stamped o
   max_lag_s: 0.2         # s of sim time a car's output may lag the clock before the clock waits (default 0.2)
   max_wait_s: 1.0        # s of wall time the clock waits for one silent topic before going on without it (default 1.0)
   topics: [lane_lines, autonomy/cmd_raw]   # per-car topics (header stamp first) waited for (default these two)
-cpu_priority: -10        # nice value (-20..19) of this node's scheduling group (autogroup and process): the world and mocap stand in
-                         # for hardware that does not share the cars' computers, so they come first on a saturated SIL machine; 0 = leave it;
-                         # needs root or CAP_SYS_NICE, else a warning (default -10)
+cpu_priority: 0          # nice value (-20..19) of this node's scheduling group (autogroup and process); 0 = leave it (default 0).
+                         # -10 keeps the world from lagging the wall clock on a saturated SIL machine (the world and mocap stand in for
+                         # hardware that does not share the cars' computers; README "Live SIL city"); it then takes CPU from the other
+                         # nodes: a CI run beside a live session measured a SIL camera at 12.6 of 15 Hz with it. Needs root or CAP_SYS_NICE.

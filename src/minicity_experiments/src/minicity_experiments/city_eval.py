@@ -77,6 +77,7 @@ class CityEvalConfig:
     wall_clock: bool = False             # live: every node on the wall clock (no /clock, no lockstep; rtf 1)
     camera_rate: float = 15.0            # live: Hz of each car's SIL camera
     mocap_rate: float = 100.0            # live: Hz of each car's mocap pose (a divisor of the sim's 100 Hz steps)
+    sim_priority: int = 0                # live: nice of the simulator's scheduling group
 
     def check(self):
         """ValueError naming the argument when one is out of range; the map must load."""
@@ -92,6 +93,9 @@ class CityEvalConfig:
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value!r}")
         if not (math.isfinite(self.yellow_margin_m) and self.yellow_margin_m >= 0):
             raise ValueError(f"--yellow-margin-m must be a finite number >= 0, got {self.yellow_margin_m!r}")
+        if isinstance(self.sim_priority, bool) or not isinstance(self.sim_priority, int) \
+                or not -20 <= self.sim_priority <= 19:
+            raise ValueError(f"--sim-priority must be an integer in [-20, 19], got {self.sim_priority!r}")
         steps = 100.0 / self.mocap_rate
         if abs(steps - round(steps)) > 1e-9:
             raise ValueError(f"--mocap-rate must divide the simulator's 100 Hz step rate, got {self.mocap_rate!r}")
@@ -639,6 +643,8 @@ def config_command(config: CityEvalConfig) -> str:
         cmd += f" --camera-rate {config.camera_rate:g}"
     if config.live and config.mocap_rate != 100.0:
         cmd += f" --mocap-rate {config.mocap_rate:g}"
+    if config.live and config.sim_priority != 0:
+        cmd += f" --sim-priority {config.sim_priority}"
     if config.live and not config.camera:
         cmd += " --no-camera"
     if tuple(config.modes) != ("nominal",):

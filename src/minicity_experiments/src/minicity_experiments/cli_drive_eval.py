@@ -35,6 +35,9 @@ def add_arguments(parser):
     parser.add_argument("--mocap-rate", type=float, default=None,
                         help="live only: Hz of each car's simulated mocap pose, a divisor of 100 (default 100, "
                              "mocap.yaml's rate_hz)")
+    parser.add_argument("--sim-priority", type=int, default=None,
+                        help="live only: nice of the simulator's scheduling group (-20..19, default 0); -10 keeps the "
+                             "world from lagging the wall clock on a saturated machine (needs root)")
     parser.add_argument("--wall-clock", action="store_true",
                         help="live only: run every node on the wall clock, as the cars do on hardware (no /clock, "
                              "no lockstep; --rtf 1 only). Default: sim time, with the clock held for lagging cars")
@@ -98,7 +101,8 @@ def run_batch(args) -> int:
     live_only = [flag for flag, given in (("--rtf", args.rtf is not None), ("--no-camera", args.no_camera),
                                           ("--out", args.out is not None), ("--wall-clock", args.wall_clock),
                                           ("--camera-rate", args.camera_rate is not None),
-                                          ("--mocap-rate", args.mocap_rate is not None)) if given]
+                                          ("--mocap-rate", args.mocap_rate is not None),
+                                          ("--sim-priority", args.sim_priority is not None)) if given]
     if live_only:
         raise SystemExit(f"minicity drive-eval: {', '.join(live_only)} only apply to the live SIL, not to --batch")
     _check_outputs(args)
@@ -150,7 +154,8 @@ def run_live_city(args) -> int:
                             detector=model, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s, live=True,
                             rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera,
                             wall_clock=args.wall_clock, camera_rate=15.0 if args.camera_rate is None else args.camera_rate,
-                            mocap_rate=100.0 if args.mocap_rate is None else args.mocap_rate)
+                            mocap_rate=100.0 if args.mocap_rate is None else args.mocap_rate,
+                            sim_priority=0 if args.sim_priority is None else args.sim_priority)
     try:
         city_map = config.check()
     except ValueError as exc:
@@ -169,7 +174,8 @@ def run_live_city(args) -> int:
     bags = run_sil_session(cars, config.minutes * 60.0, out / "drive", rtf=config.rtf, seed=config.seed,
                            map_name=config.map_name, camera=config.camera, intersection={"model": model},
                            progress=progress, callback_errors=errors, sim_time=not config.wall_clock,
-                           camera_rate=config.camera_rate, mocap_rate=config.mocap_rate)
+                           camera_rate=config.camera_rate, mocap_rate=config.mocap_rate,
+                           sim_cpu_priority=config.sim_priority)
     wall_s = time.perf_counter() - started
     result = score_bag(bags, city_map, cars, config, run_wall_s=wall_s)
     result["callback_errors"] = errors

@@ -249,7 +249,7 @@ class TopicProbe:
 def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="city", camera=True,
                     intersection=None, extra_detectors=(), timeout_s=None, progress=None, camera_rate=15,
                     route_mode="mission", lockstep=True, callback_errors=None, sim_time=True,
-                    mocap_rate=100) -> list:
+                    mocap_rate=100, sim_cpu_priority=0) -> list:
     """Run a closed-loop SIL session through the real nodes and record it with rosbag.
 
     ``cars``: [(name, mode)], e.g. [("car1", "nominal"), ("car2", "speeding")];
@@ -268,6 +268,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
     ``callback_errors``: None raises after the session if a node's callback raised (the tests); a
     list collects those log lines instead (the evaluations report them beside their scores).
     ``mocap_rate``: Hz of each car's simulated mocap pose (sil.launch mocap_rate).
+    ``sim_cpu_priority``: nice of the simulator's scheduling group (sil.launch sim_cpu_priority).
     ``sim_time``: True runs every node on the simulator's /clock; False on the wall clock, as the cars
     run on hardware (``rtf`` must be 1, no lockstep, no /clock: the cheapest session, and a computer
     that cannot keep up shows in the driving instead of in the session's length).
@@ -307,7 +308,7 @@ def run_sil_session(cars, duration_s, bag_prefix, rtf=2.0, seed=0, map_name="cit
         sil = session.launch("launch/sil.launch", cars="[" + ",".join(n for n, _ in cars) + "]",
                              map=map_name, use_sim_time=str(bool(sim_time)).lower(), real_time_factor=rtf,
                              seed=seed, duration=duration_s, camera=str(bool(camera)).lower(),
-                             camera_rate=camera_rate, mocap_rate=mocap_rate,
+                             camera_rate=camera_rate, mocap_rate=mocap_rate, sim_cpu_priority=sim_cpu_priority,
                              lockstep=str(bool(lockstep and sim_time)).lower())
         deadline = time.monotonic() + (timeout_s or 60 + 3 * duration_s / max(rtf, 0.1))
         while sil.poll() is None:

@@ -62,7 +62,7 @@ class SimNodeParams:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     lockstep: LockstepParams = field(default_factory=LockstepParams)
-    cpu_priority: int = -10             # nice of the node's scheduling group, 0 = leave it
+    cpu_priority: int = 0               # nice of the node's scheduling group, 0 = leave it
 
     def validate(self, origin: str = "sim") -> None:
         self.names = car_names(self.cars, origin)
