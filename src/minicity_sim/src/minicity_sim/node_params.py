@@ -73,21 +73,21 @@ class SimNodeParams:
         if self.dt <= 0 or self.duration < 0 or self.real_time_factor < 0:
             raise ParameterError(f"{origin}: need dt > 0, duration >= 0, real_time_factor >= 0 "
                                  f"(got {self.dt}, {self.duration}, {self.real_time_factor})")
-        require_finite(origin, clock_rate=self.clock_rate)
-        steps = 1.0 / (self.clock_rate * self.dt) if self.clock_rate > 0 else 0.0
-        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
-            raise ParameterError(f"{origin}: 'clock_rate' must divide the step rate 1/dt = {1.0 / self.dt:g} Hz, "
-                                 f"got {self.clock_rate!r}")
-        self.clock_every = int(round(steps))
-        require_finite(origin, ground_truth_rate=self.ground_truth_rate)
-        steps = 1.0 / (self.ground_truth_rate * self.dt) if self.ground_truth_rate > 0 else 0.0
-        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
-            raise ParameterError(f"{origin}: 'ground_truth_rate' must divide the step rate 1/dt = {1.0 / self.dt:g} Hz, "
-                                 f"got {self.ground_truth_rate!r}")
-        self.ground_truth_every = int(round(steps))
+        self.clock_every = self._steps_per("clock_rate", origin)
+        self.ground_truth_every = self._steps_per("ground_truth_rate", origin)
         if not isinstance(self.spawn, list) or not all(isinstance(s, (list, tuple)) and len(s) == 2
                                                       for s in self.spawn):
             raise ParameterError(f"{origin}: 'spawn' must be a list of [lane_id, s] per car, got {self.spawn!r}")
+
+    def _steps_per(self, name: str, origin: str) -> int:
+        """World steps per message of the rate parameter ``name`` (Hz), which must divide 1/dt."""
+        rate = getattr(self, name)
+        require_finite(origin, **{name: rate})
+        steps = 1.0 / (rate * self.dt) if rate > 0 else 0.0
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+            raise ParameterError(f"{origin}: '{name}' must divide the step rate 1/dt = {1.0 / self.dt:g} Hz, "
+                                 f"got {rate!r}")
+        return int(round(steps))
 
 
 @dataclass
