@@ -33,12 +33,14 @@ def test_batch_planner_sees_mocap_and_stamped_perception_not_ground_truth(city, 
     lane = city.road_lane_ids()[0]
     world.spawn([(lane, 0.8), (lane, 2.0)])                 # car 0 follows car 1 in the same lane
     # noisy mocap with many, long dropouts (some longer than the 0.5 s localization timeout)
-    mp = MocapParams(position_noise_std_m=0.01, yaw_noise_std_rad=0.02, dropout_rate_per_s=1.0,
-                     dropout_duration_s=(0.1, 0.8))
+    # (3x the configured noise; outliers and swaps off: the localization's outlier gate drops them,
+    # test_localization checks that, and this test checks every pose fed is the one planned on)
+    mp = MocapParams(position_noise_std_m=0.003, yaw_noise_std_rad=0.02, dropout_rate_per_s=1.0,
+                     dropout_duration_s=(0.1, 0.8), outlier_rate_per_s=0.0, swap_rate_per_s=0.0)
     mocap = Mocap(mp, 2, np.random.default_rng(5))
     fleet = FleetDriver(world, "nominal", seed=1, mocap="external")
     world.add_driver(fleet, 0.05)
-    fed = []            # (t, visible, body poses) as fed to the cars
+    fed = []            # (delivery t, capture stamp, visible, body pose) as fed to the cars
     truth = {}          # t -> rear-axle ground truth at that control tick
     truth_ahead = {}    # t -> the car ahead's
     perception_t = []
@@ -53,17 +55,16 @@ def test_batch_planner_sees_mocap_and_stamped_perception_not_ground_truth(city, 
         truth[round(world.t, 6)] = world.poses[0].copy()
         truth_ahead[round(world.t, 6)] = world.poses[1].copy()
         world.step()
-        sample = mocap.poll(world.t, world.poses)
-        if sample is not None:
-            fleet.on_mocap(world.t, sample[1], sample[2])
-            fed.append((world.t, bool(sample[1][0]), sample[2][0].copy()))
+        for sample in mocap.poll(world.t, world.poses):
+            fleet.on_mocap(sample.stamp, sample.visible, sample.poses)
+            fed.append((world.t, sample.stamp, bool(sample.visible[0]), sample.poses[0].copy()))
     mine = calls[0::2]                                       # car 0 plans first in each tick
     assert len(mine) == pytest.approx(12.0 / 0.05, abs=2)
     off = mp.body_offset_x_m
     blind = errors = 0
     for t, pose, cars, pose_stamp, perception_stamp, speed in mine:
-        seen = [f for f in fed if f[0] <= t + 1e-9 and f[1]]
-        last_t, _, (bx, by, byaw) = seen[-1] if seen else (None, None, (0, 0, 0))
+        seen = [f for f in fed if f[0] <= t + 1e-9 and f[2]]             # delivered by the tick
+        _, last_t, _, (bx, by, byaw) = seen[-1] if seen else (None, None, None, (0, 0, 0))
         if pose is None:
             blind += 1
             assert last_t is None or t - last_t > 0.5 - 1e-9     # only when the mocap has been silent
@@ -79,7 +80,7 @@ def test_batch_planner_sees_mocap_and_stamped_perception_not_ground_truth(city, 
         assert speed is None or math.isfinite(speed)
     assert blind > 0                                  # dropouts longer than the timeout were felt
     assert errors > 0.9 * (len(mine) - blind)         # practically never the ground truth
-    gaps = np.diff([f[0] for f in fed if f[1]])
+    gaps = np.diff([f[1] for f in fed if f[2]])
     assert gaps.max() > 0.5                           # the dropouts were in the fed stream
     assert np.allclose(np.diff(sorted(set(perception_t)))[:5], 0.1)
     # the car ahead is seen through the stamped reports: placed with the localized pose at the
@@ -87,7 +88,7 @@ def test_batch_planner_sees_mocap_and_stamped_perception_not_ground_truth(city, 
     # the car drove since its last pose before the stamp (dropouts)
     ahead = [(p, c, ps) for _, p, c, _, ps, _ in mine if p is not None and len(c)]
     assert len(ahead) > 50
-    visible_t = np.array([f[0] for f in fed if f[1]])
+    visible_t = np.array([f[1] for f in fed if f[2]])
     for (x, y, yaw), c, stamp in ahead:
         wx, wy = x + math.cos(yaw) * c[0, 0] - math.sin(yaw) * c[0, 1], y + math.sin(yaw) * c[0, 0] + math.cos(yaw) * c[0, 1]
         gt = truth_ahead[round(stamp, 6)]

@@ -131,6 +131,9 @@ def _generate(tmp_path, *extra):
     (("--workers", "0"), "--workers must be an integer >= 1, got 0"),
     (("--workers", "-2"), "--workers must be an integer >= 1, got -2"),
     (("--seed", "-1"), "--seed must be an integer >= 0, got -1"),
+    (("--severity", "0.8", "0.2"), "severity must be [] (each profile's own range) or [low, high]"),
+    (("--scenario", "city_traffic", "--map", "atlantis"), "atlantis"),
+    (("--modes", "nominal,wobbly"), "unknown mode 'wobbly'"),
 ])
 def test_generate_refuses_bad_workers_and_seed_before_simulating(tmp_path, argv, message):
     out = _generate(tmp_path, "--out", tmp_path / "bags", *argv)

@@ -1,5 +1,6 @@
 """minicity dataset on synthetic bags written with BagWriter (hand-checked window counts)."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -270,3 +271,49 @@ def test_dataset_config_loads_with_the_common_loader(tmp_path):
     bad.write_text(DEFAULT_CONFIG.read_text().replace("stride: 1", "stride: 0"))
     with pytest.raises(ValueError, match=r"dataset\.yaml: stride=0"):
         DatasetParams.from_yaml(bad)
+
+
+def test_dataset_bridges_and_gates_as_the_online_buffer(tmp_path):
+    def gappy(t, x, y):   # a 0.8 s and a 2 s gap, two single-frame outliers and a 3-frame swap
+        x = x.copy()
+        x[np.searchsorted(t, 103.0)] += 0.7
+        x[np.searchsorted(t, 114.0)] -= 0.5
+        k = np.searchsorted(t, 118.0)
+        x[k:k + 3] += 0.4
+        keep = ~(((t > 107.0) & (t < 107.8)) | ((t > 111.0) & (t < 113.0)))
+        return t[keep], x[keep], y[keep], t[keep]
+
+    bag = write_bag(tmp_path / "a.bag", {"car1": "nominal"}, duration=24.0, tweak=gappy)
+    m = build_dataset([bag], tmp_path / "ds", params(L=4), echo=lambda s: None)
+    assert m["dropped"]["poses_implausible_jump"] == 5
+    assert m["dropped"]["dropouts"] == 2 and m["dropped"]["dropouts_bridged"] == 1
+    w = all_windows(tmp_path / "ds")
+    t_raw, x_raw, _, _ = gappy(100.0 + np.arange(2400) / 100.0, 0.5 * np.arange(2400) / 100.0, np.zeros(2400))
+    buf = PoseWindowBuffer(L=4, rate_hz=2.0, max_gap_s=0.5, bridge_gap_s=1.0, max_plausible_speed_mps=3.0)
+    online = {}
+    for ti, xi in zip(t_raw, x_raw):
+        n = buf.n_samples
+        buf.push(ti, xi, 0.0, 0.0)
+        if buf.n_samples != n and buf.ready:
+            online[round(buf.last_sample_time, 6)] = buf.window()
+    assert sorted(online) == sorted(np.round(w["t_end"], 6).tolist())
+    for X, te in zip(w["X"], w["t_end"]):
+        np.testing.assert_allclose(X, online[round(te, 6)], atol=1e-5)
+    # windows across the 0.8 s gap exist (bridged), none across the 2 s gap (split), no outlier in any
+    assert ((w["t_end"] > 107.8) & (w["t_end"] - 1.5 < 107.0)).any()
+    assert not ((w["t_end"] > 113.0) & (w["t_end"] - 1.5 < 111.0)).any()
+    np.testing.assert_allclose(np.diff(w["X"][..., 0], axis=1), 0.25, atol=1e-5)
+    assert buf.dropped["implausible_jump"] == 5 and (buf.bridged, buf.gaps) == (1, 1)
+
+
+def test_gap_and_gate_parameters_are_validated(tmp_path):
+    from minicity_learning.dataset import DEFAULT_CONFIG
+
+    for text, key in (("bridge_gap_s: 0.2", "bridge_gap_s"), ("bridge_gap_s: .inf", "bridge_gap_s"),
+                      ("max_plausible_speed_mps: 0", "max_plausible_speed_mps"),
+                      ("max_plausible_speed_mps: -3", "max_plausible_speed_mps")):
+        bad = tmp_path / "dataset.yaml"
+        bad.write_text(text + "\n")
+        with pytest.raises(ValueError, match=rf"dataset\.yaml: {key}="):
+            DatasetParams.from_yaml(bad)
+    assert DatasetParams.from_yaml(DEFAULT_CONFIG, max_plausible_speed_mps=float("inf")).max_plausible_speed_mps == math.inf

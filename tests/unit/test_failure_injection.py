@@ -62,6 +62,49 @@ def test_noisy_driver_yaml_and_errors(tmp_path):
         load_noisy_driver_params(str(bad))
 
 
+def test_steering_bias_shifts_the_mean_steering_by_the_bias():
+    weave = dict(steering_amplitude=0.2, steering_period=3.0, steering_noise_std=0.01)
+    _, plain = run_noise(NoisyDriverParams(**weave), seed=3, steer=0.05)
+    _, biased = run_noise(NoisyDriverParams(**weave, steering_bias=-0.07), seed=3, steer=0.05)
+    assert np.allclose(biased[:, 0] - plain[:, 0], -0.07) and np.array_equal(biased[:, 1], plain[:, 1])
+    assert np.mean(biased[:, 0] - 0.05) == pytest.approx(-0.07, abs=0.003)   # 40 whole periods of the sine
+    _, bias_only = run_noise(NoisyDriverParams(steering_amplitude=0.0, steering_bias=0.12), steer=0.05)
+    assert np.allclose(bias_only[:, 0], 0.17)
+
+
+def test_steering_bias_profile_through_active_failure_and_status():
+    from types import SimpleNamespace
+
+    from failure_injection.injection import ActiveFailure
+
+    failure = ActiveFailure.draw("car1", "steering_bias", np.random.default_rng(0), severity=1.0)
+    assert failure.mode == "periodic" and failure.profile == "steering_bias" and failure.unsafe
+    names, values = failure.flat()
+    assert dict(zip(names, values))["severity"] == 1.0
+    # the live noisy_driver node's path: the FailureStatus message, its yaml noise as the base
+    msg = SimpleNamespace(vehicle_id="car1", mode=failure.mode, profile=failure.profile,
+                          param_names=names, param_values=values)
+    noise = ActiveFailure.from_status(msg).make_noisy_driver(np.random.default_rng(1), load_noisy_driver_params())
+    p = noise.params
+    assert (p.steering_bias, p.steering_amplitude, p.speed_noise_low, p.speed_noise_high) == \
+        pytest.approx((0.12, 0.0, 0.0, 0.0))
+    assert noise.apply(0.0, 0.05, 0.3) == pytest.approx((0.17, 0.3))
+    # a base bias never leaks into a run whose mode adds only white noise
+    nominal = ActiveFailure("car1", "nominal", "nominal", {"steering_noise_std": 0.01})
+    jitter = nominal.make_noisy_driver(np.random.default_rng(0), NoisyDriverParams(steering_bias=0.1))
+    assert jitter.params.steering_bias == 0.0 and jitter.params.steering_noise_std == 0.01
+
+
+def test_noisy_driver_node_parameters_load_the_yaml_with_the_bias():
+    from failure_injection.noisy_driver import DEFAULT_NOISY_DRIVER_PATH, NoisyDriverNodeParams
+    from minicity_common.params import params_from_dict, read_yaml_mapping
+
+    node = params_from_dict(NoisyDriverNodeParams, read_yaml_mapping(DEFAULT_NOISY_DRIVER_PATH), "noisy_driver")
+    assert node.noise.steering_bias == 0.0 and load_noisy_driver_params().steering_bias == 0.0
+    with pytest.raises(ValueError, match="/car1/noisy_driver.*steering_bias"):
+        params_from_dict(NoisyDriverNodeParams, {"noise": {"steering_bias": float("nan")}}, "/car1/noisy_driver")
+
+
 def test_reckless_driver_delays_and_saturates():
     params = RecklessDriverParams(reaction_delay=0.3, steering_update_period=0.1, steering_jitter=0.0,
                                   steering_gain=3.0, burst_rate=0.0, lift_amplitude=0.0)
@@ -83,7 +126,7 @@ def test_reckless_throttle_bursts_vary_speed():
 
 
 # ---- closed loop on the SIL world, measured from the poses (not internal state) --------------
-def drive(mode, seconds=40.0, seed=2):
+def drive(mode, seconds=40.0, seed=2, severity=None):
     """One car in the batch SIL; returns what the motion capture saw, as the paper's observer does:
     20 Hz samples of the 100 Hz mocap body pose (x, y, yaw, speed from the poses), lateral offsets
     from the lane centre outside the intersection, events, and the car's driver."""
@@ -92,16 +135,23 @@ def drive(mode, seconds=40.0, seed=2):
     from minicity_sim.world import World
 
     world = World("minicity", n_cars=1, rng=np.random.default_rng(seed), dt=0.01)
-    fleet = FleetDriver(world, mode, seed=seed)
+    fleet = FleetDriver(world, mode, seed=seed, severity=severity)
     world.add_driver(fleet, period_s=0.05)
     mocap = Mocap(n_cars=1, rng=np.random.default_rng(seed + 1))
     samples, events = [], []
     for _ in range(int(seconds / 0.01)):
         events += world.step(1)
-        got = mocap.poll(world.t, world.poses)
-        if got is not None and got[1][0] and round(got[0] / 0.01) % 5 == 0:
-            samples.append((got[0], *got[2][0]))
+        for got in mocap.poll(world.t, world.poses):
+            if got.visible[0] and round(got.stamp / 0.01) % 5 == 0:
+                samples.append((got.stamp, *got.poses[0]))
     samples = np.array(samples)
+    # the observer drops the mocap's outliers with the gate of the dataset builder and the detector
+    from intersection_manager.online import OnlineDetectorParams
+    from intersection_manager.windows import gate_stream
+
+    gp = OnlineDetectorParams()
+    samples = samples[gate_stream(samples[:, 0], samples[:, 1:3], gp.max_gap_s, gp.bridge_gap_s,
+                                  gp.max_plausible_speed_mps)]
     t, xy = samples[:, 0], samples[:, 1:3]
     k = 5   # speed over 0.25 s: 1 mm of mocap noise on 5 cm steps would swamp a 0.05 s difference
     speed = np.r_[np.zeros(k), np.hypot(*(xy[k:] - xy[:-k]).T) / (t[k:] - t[:-k])]
@@ -151,6 +201,13 @@ def test_periodic_yaw_rate_peak(nominal_run):
     band = freqs > 0.15
     peak = freqs[band][np.argmax(power[band])]
     assert peak == pytest.approx(1 / drv.parameters["steering_period"], abs=0.05)
+
+
+def test_steering_bias_drives_off_centre_to_the_left(nominal_run):
+    poses, d, events, drv = drive("steering_bias", severity=1.0)
+    assert drv.parameters["steering_bias"] == pytest.approx(0.12) and drv.mode == "periodic"
+    assert np.mean(d) > np.mean(nominal_run[1]) + 0.03      # 0.12 rad: ~4 cm left of the nominal track
+    assert 0.2 < poses[:, 3].mean() < 0.35
 
 
 def test_manual_more_speed_variance_than_nominal(nominal_run):

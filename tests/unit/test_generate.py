@@ -94,6 +94,10 @@ def test_each_mode_labelled_in_its_bag(all_modes):
         dt = np.diff(poses.t)
         assert np.all(dt > 0) and np.median(dt) == pytest.approx(0.01, abs=1e-6)
         assert poses.t[0] == pytest.approx(gen.GenerateParams().epoch_s + 0.01, abs=1e-5)
+        # header stamp = capture, bag time = delivery: mocap.yaml's 5-10 ms latency lands each frame
+        # on the next 10 ms world step
+        received = read_bag(bag, time_source="bag").streams["/vrpn_client_node/car1/pose"]
+        assert len(received) == len(poses) and np.allclose(received.t - poses.t, 0.01, atol=1e-6)
         cmds = read_messages(bag, "/car1/ackermann_cmd")
         assert len(cmds) == 400                                       # 20 Hz
         assert max(abs(m.drive.speed) for _, m in cmds) > 0.1
@@ -176,3 +180,49 @@ def test_end_to_end_dataset_has_all_classes(all_modes, tmp_path):
                        echo=lambda *a: None)
     total = {m: sum(ds["counts"][s][m] for s in ds["counts"]) for m in MODES}
     assert all(total[m] > 0 for m in MODES), total
+
+
+# ---- issue 16: the city-traffic scenario (batch city, missions, failures that start mid-run) ----
+def city_params(**kw):
+    return params(**{"scenario": "city_traffic", "map_name": "city", "run_minutes": 1.5, "from_start_fraction": 0.0,
+                     "recover_fraction": 1.0, "onset_s": [25.0, 30.0], "failure_duration_s": [25.0, 30.0],
+                     "severity": [0.2, 0.3], **kw})
+
+
+def test_city_traffic_failure_starts_and_stops_mid_run_with_its_status(tmp_path):
+    kw = dict(hours=3 * 1.5 / 60, modes=["nominal", "periodic", "nominal"], n_cars=3, progress=False,
+              params=city_params())
+    m = gen.generate(tmp_path / "a", seed=3, workers=1, **kw)
+    assert m["runs_ok"] == 1, m["runs"][0].get("traceback")
+    run = m["runs"][0]
+    bag = tmp_path / "a" / run["bag"]
+    failing = run["cars"][1]
+    assert failing["mode"] == "periodic" and failing["unsafe"]
+    phases = failing["phases"]
+    assert [p["profile"] for p in phases] == ["nominal", "periodic", "nominal"]
+    onset, end = phases[1]["t"], phases[2]["t"]
+    assert 25.0 <= onset <= 30.05 and 25.0 <= end - onset <= 30.1
+    assert 0.2 <= phases[1]["severity"] <= 0.3 and failing["parameters"]["severity"] == phases[1]["severity"]
+    statuses = read_messages(bag, "/car2/failure_status")
+    assert [s.mode for _, s in statuses] == ["nominal", "periodic", "nominal"]
+    stamps = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 - gen.GenerateParams().epoch_s for _, s in statuses]
+    assert stamps == pytest.approx([0.0, onset, end], abs=1e-3)
+    label = read_bag(bag).labels["car2"]                 # the dataset's label timeline sees the changes
+    epoch = gen.GenerateParams().epoch_s
+    assert [MODES[int(k)] for k in label.mode_at([epoch + onset - 1.0, epoch + onset + 1.0, epoch + end + 1.0])] == \
+        ["nominal", "periodic", "nominal"]
+    assert [len(c["phases"]) for c in run["cars"]] == [1, 3, 1]
+    assert all(c["distance_m"] > 5.0 for c in run["cars"])          # they drove their missions
+    b = gen.generate(tmp_path / "b", seed=3, workers=1, **kw)
+    assert sha(bag) == sha(tmp_path / "b" / b["runs"][0]["bag"])
+
+
+def test_city_traffic_settings_are_checked_by_name():
+    with pytest.raises(ValueError, match="scenario"):
+        params(scenario="highway")
+    with pytest.raises(ValueError, match="severity"):
+        params(severity=[0.5, 0.2])
+    with pytest.raises(ValueError, match="onset_s"):
+        params(onset_s=[10.0])
+    with pytest.raises(ValueError, match="recover_fraction"):
+        params(recover_fraction=2.0)

@@ -38,3 +38,17 @@ def test_pose_at_looks_up_the_recent_past_only():
     assert loc.pose_at(2.505)[0] == pytest.approx(0.75, abs=1e-9)      # the latest pose not newer
     assert loc.pose_at(1.0) is None                                    # older than history_s
     assert loc.pose_at(3.6) is None                                    # newer than timeout after the last
+
+
+def test_mocap_outlier_is_dropped_and_a_carried_car_starts_afresh():
+    loc = MocapLocalization(body_offset_x=0.0, timeout=0.5, max_plausible_speed_mps=3.0)
+    for k in range(50):                                   # 0.3 m/s along x at 100 Hz
+        assert loc.update(k * 0.01, 0.003 * k, 0.0, 0.0)
+    assert not loc.update(0.50, 0.6, 0.0, 0.0)            # a one-frame 0.45 m jump: an outlier
+    assert loc.implausible == 1 and loc.pose(0.50)[0] == pytest.approx(0.147)
+    assert loc.speed == pytest.approx(0.3, abs=0.01)
+    assert loc.update(0.51, 0.153, 0.0, 0.0)              # the true pose again
+    assert loc.update(1.60, 5.0, 2.0, 0.0)                # 1.09 s later, 5 m away: carried, accepted
+    assert loc.pose(1.60) == pytest.approx((5.0, 2.0, 0.0)) and loc.speed is None
+    with pytest.raises(ValueError, match="max_plausible_speed_mps"):
+        MocapLocalization(max_plausible_speed_mps=0.0)

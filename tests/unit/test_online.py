@@ -339,3 +339,20 @@ def test_a_flag_expires_after_standing_still_for_a_while():
     late = min(t for t, f in run(20, stopped_travel_m=0.0) if t > 15.0 and not f)
     assert 30.0 <= late <= 36.0
     assert all(f for t, f in run(0) if t > 15.0)               # 0: held for ever
+
+
+def test_the_configured_detector_drops_implausible_jumps_per_vehicle():
+    from intersection_manager.intersection_step import load_detector_params
+
+    params = load_detector_params()
+    assert params.max_plausible_speed_mps == 3.0
+    det = OnlineDetector.from_params(StubDetector(), params)
+    for k in range(100):
+        t = 0.01 * (k + 1)
+        assert det.push("car1", t, 0.3 * t + (0.8 if k == 50 else 0.0), 0.0, 0.0) == (k != 50)   # an outlier
+        assert det.push("car2", t, 0.3 * t, 5.0, 0.0)
+    assert det.buffer("car1").dropped == {"implausible_jump": 1} and not det.buffer("car2").dropped
+    assert det.push("car2", 3.0, 40.0, 5.0, 0.0)                # seen again far away after a 2 s gap: kept
+    assert det.buffer("car2").gaps == 1
+    # the constructor's own default keeps every pose (no gate), as before
+    assert OnlineDetector(StubDetector()).track("car1").buffer.max_plausible_speed_mps == math.inf

@@ -128,6 +128,38 @@ def test_stops_at_stop_line_then_goes_when_clear(city):
     assert go.desired_speed > 0.0
 
 
+def test_an_aged_pose_holds_as_if_the_car_had_driven_on(city):
+    """A mocap dropout ages the pose up to the localization timeout; the car has driven on since, so
+    the stop-line hold starts where it can be, not where it was seen."""
+    lane = _approach_lane(city)
+    params = PlannerParams()
+    L = city.lanes[lane].length
+    pose = _place(city, lane, L - params.stop_line_margin - 0.10)      # 10 cm before the stop point
+    fresh = Planner(city, params, np.random.default_rng(0)).plan(1.0, pose, pose_stamp=1.0, measured_speed=0.3)
+    aged = Planner(city, params, np.random.default_rng(0)).plan(1.0, pose, pose_stamp=0.6, measured_speed=0.3)
+    assert fresh.desired_speed > 0.1                     # still rolling up to the line
+    assert aged.desired_speed == 0.0 and aged.stop_reason == STOP_LINE   # 0.4 s x 0.3 m/s = 12 cm: there
+
+
+def test_a_car_leaving_the_box_occupies_it_until_its_rear_bumper_is_out(city):
+    lane = _approach_lane(city)
+    params = PlannerParams(stop_dwell=0.0, stop_dwell_jitter=0.0)
+    planner = Planner(city, params, np.random.default_rng(0))
+    L = city.lanes[lane].length
+    at_line = _place(city, lane, L - params.stop_line_margin)
+    x, y, yaw = at_line
+    # how far straight ahead the box reaches (m, base_link x)
+    last_in = max(d for d in np.arange(0.0, 4.0, 0.01)
+                  if city.in_intersection(x + d * math.cos(yaw), y + d * math.sin(yaw)))
+    held = planner.plan(0.0, at_line, perceived_cars=[(1.0, 0.0, 0.0)])     # a car crossing ahead
+    assert held.stop_reason == "box_occupied"
+    # it leaves straight ahead and stops with its rear axle just out of the box
+    tail_in = planner.plan(1.0, at_line, perceived_cars=[(last_in + 0.04, 0.0, 0.0)])
+    assert tail_in.stop_reason == "box_occupied"        # rear axle out, rear bumper (8 cm behind) in
+    out = planner.plan(1.1, at_line, perceived_cars=[(last_in + 0.12, 0.0, 0.0)])
+    assert out.stop_reason != "box_occupied"
+
+
 def test_intersection_permission_and_ignore_rules(city):
     lane = _approach_lane(city)
     L = city.lanes[lane].length

@@ -213,7 +213,8 @@ def test_simulated_detection_equals_masked_window(city):
 
 
 def test_mocap_sample_matches_body_pose_plus_noise():
-    params = MocapParams(dropout_rate_per_s=20.0)
+    params = MocapParams(dropout_rate_per_s=20.0, occlusion_rate_per_s=0.0, outlier_rate_per_s=0.0,
+                         swap_rate_per_s=0.0)      # the noise-and-dropout model (test_mocap tests the rest)
     poses = np.array([[1.0, 2.0, 3.1], [-0.5, 0.3, -3.1], [0.0, 0.0, 0.0]])
     mocap, rng = Mocap(params, 3, np.random.default_rng(8)), np.random.default_rng(8)
     until, was_visible = np.full(3, -np.inf), np.ones(3, bool)

@@ -6,7 +6,7 @@ failure_manager: failure_manager # node name (relative to the car's namespace) w
 # Periodic control failure (paper, "Random Periodic Control Failure"): noise added to the
 # controller OUTPUT (steering angle, speed), never to the motor current; the profile's drawn values
 # replace these defaults.
-#   steering += steering_amplitude * sin(2*pi*t/steering_period + steering_phase)
+#   steering += steering_bias + steering_amplitude * sin(2*pi*t/steering_period + steering_phase)
 #   speed    += A_v, A_v ~ U[speed_noise_low, speed_noise_high], redrawn every speed_hold seconds
 # Defaults make the car visibly weave (about +-0.2 rad, one swing every 3 s at 0.3 m/s) and surge.
 noise:
@@ -18,3 +18,4 @@ noise:
   speed_hold: 2.0              # s, T_v, how long each A_v is held (default 2.0)
   steering_noise_std: 0.0      # rad, extra white steering noise per command (default 0; nominal profile uses ~0.01)
   speed_noise_std: 0.0         # m/s, extra white speed noise per command (default 0)
+  steering_bias: 0.0           # rad, constant steering offset, + = left (default 0; the steering_bias profile draws 0.02-0.12)

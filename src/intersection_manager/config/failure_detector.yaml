@@ -19,6 +19,12 @@ max_gap_s: 0.5
 # interpolation and counted, so a car's window and flag survive it; a longer one resets that car's
 # window [s]. Default 1.0; equal to max_gap_s resets on every dropout.
 bridge_gap_s: 1.0
+# A raw pose implying a speed above this from the car's last accepted pose (within bridge_gap_s) is a
+# mocap outlier or identity swap: dropped and counted ("implausible_jump"); after a reset the first
+# pose is kept wherever it is. The dataset builder applies the same gate (minicity_learning
+# dataset.yaml; intersection_manager.windows.gap_rule) [m/s]. Default 3.0 (twice the car's 1.5 m/s
+# top speed); .inf disables it.
+max_plausible_speed_mps: 3.0
 # "Now" is the ROS clock (sim or wall), never the data: a pose stamped more than this after now is
 # dropped and counted for its car only [s]. Default 0.5.
 future_tolerance_s: 0.5

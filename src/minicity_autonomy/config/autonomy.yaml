@@ -6,6 +6,9 @@ seed: 0                    # -, rng seed of routes, all-way-stop dwell jitter an
 localization:
   body_offset_x: 0.165     # m, mocap rigid-body origin ahead of base_link (rear axle) (default 0.165)
   speed_window: 0.1        # s, speed is estimated from the pose this long ago (default 0.1)
+  max_plausible_speed_mps: 3.0   # m/s, a pose implying more than this since the last accepted one is a mocap
+                                 # outlier or identity swap and is dropped; after a gap longer than the planner's
+                                 # localization_timeout any pose is accepted (the car was carried) (default 3.0)
 synthetic_manual_driver: true   # bool, manual mode: the SIL's synthetic reckless driver drives (default true; car.launch sets it to $(arg sim))
 allow_failure_injection: true   # bool, false: failure_status is ignored, the car stays nominal (default true; car.launch: $(arg sim) or allow_failure_injection)
 failure_manager: failure_manager  # node name (relative to the car's namespace) whose failure_status is accepted; others are logged and ignored (default failure_manager)

@@ -14,7 +14,7 @@ from minicity_common.params import params_from_dict
 
 CONTROLLER_KEYS = ("steering_gain", "lookahead_time", "speed_kp", "speed_ki")
 NOISE_KEYS = ("steering_amplitude", "steering_period", "speed_noise_low", "speed_noise_high", "speed_hold",
-              "steering_noise_std", "speed_noise_std")
+              "steering_noise_std", "speed_noise_std", "steering_bias")
 RECKLESS_PREFIX = "reckless_"
 
 
@@ -29,9 +29,10 @@ class ActiveFailure:
         mode_index(self.mode)  # ValueError naming an unknown mode
 
     @classmethod
-    def draw(cls, vehicle_id: str, profile_name: str, rng: np.random.Generator) -> "ActiveFailure":
+    def draw(cls, vehicle_id: str, profile_name: str, rng: np.random.Generator, severity=None) -> "ActiveFailure":
+        """A run of ``profile_name``; ``severity`` as in :func:`failure_injection.profiles.draw_parameters`."""
         profile = load_profile(profile_name)
-        return cls(vehicle_id, profile.mode, profile.name, draw_parameters(profile, rng))
+        return cls(vehicle_id, profile.mode, profile.name, draw_parameters(profile, rng, severity))
 
     @classmethod
     def from_status(cls, msg) -> "ActiveFailure":
@@ -81,7 +82,7 @@ class ActiveFailure:
             values = {k: v for k, v in values.items() if k in ("steering_noise_std", "speed_noise_std")}
             if not any(values.values()):
                 return None
-            values.update(steering_amplitude=0.0, speed_noise_low=0.0, speed_noise_high=0.0)
+            values.update(steering_amplitude=0.0, speed_noise_low=0.0, speed_noise_high=0.0, steering_bias=0.0)
         defaults = {k: v for k, v in vars(base or NoisyDriverParams()).items() if k not in values}
         return NoisyDriver(params_from_dict(NoisyDriverParams, {**defaults, **values}, f"profile {self.profile}"), rng)
 

@@ -1,11 +1,12 @@
 """Periodic control failure: wraps the controller's (steering, speed) output with the paper's noise.
 
-    steering_t = steering_cmd_t + A_delta * sin(2 pi t / T_delta + phase)
+    steering_t = steering_cmd_t + bias + A_delta * sin(2 pi t / T_delta + phase)
     speed_t    = speed_cmd_t + A_v,   A_v ~ U[a, b] held for T_v, redrawn every T_v
 
 ``t`` is measured from the first command the wrapper sees. Seeded: the same rng seed gives the same
 noise. Optional white noise (``steering_noise_std``, ``speed_noise_std``) lets nominal runs carry
-a little actuation jitter too. Config: config/noisy_driver.yaml.
+a little actuation jitter too; a constant ``steering_bias`` (0 by default) is the steering_bias
+profile's unseen control failure. Config: config/noisy_driver.yaml.
 """
 import math
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ class NoisyDriverParams:
     speed_hold: float = 2.0  # s, T_v
     steering_noise_std: float = 0.0  # rad
     speed_noise_std: float = 0.0  # m/s
+    steering_bias: float = 0.0  # rad, constant steering offset (+ left)
 
     def __post_init__(self):
         self.validate("noisy driver")
@@ -91,7 +93,7 @@ class NoisyDriver:
         if hold_index != self._hold_index:
             self._hold_index = hold_index
             self.speed_offset = float(self.rng.uniform(p.speed_noise_low, p.speed_noise_high))
-        noisy_steer = steer + self.steering_noise(t_rel)
+        noisy_steer = steer + p.steering_bias + self.steering_noise(t_rel)
         noisy_speed = speed + self.speed_offset
         if p.steering_noise_std > 0:
             noisy_steer += float(self.rng.normal(0.0, p.steering_noise_std))

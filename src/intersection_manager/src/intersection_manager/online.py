@@ -50,6 +50,7 @@ class OnlineDetectorParams:
     intersection_id: str | None = "I1"
     map_name: str = "city"
     bridge_gap_s: float = 1.0
+    max_plausible_speed_mps: float = 3.0
     future_tolerance_s: float = 0.5
     max_age_s: float = 2.0
     frame_id: str = "world"
@@ -73,6 +74,9 @@ class OnlineDetectorParams:
             bad("watch_radius_m", "must be >= 0 m (0: every pose, wherever the car is)")
         if self.bridge_gap_s < self.max_gap_s:
             bad("bridge_gap_s", f"must be >= max_gap_s ({self.max_gap_s} s)")
+        v = self.max_plausible_speed_mps
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            bad("max_plausible_speed_mps", "must be > 0 m/s (.inf: no gate)")
         if not 0.0 <= self.threshold <= 1.0:
             bad("threshold", "must be a probability in [0, 1]")
         if self.forget_s < self.stale_s:
@@ -135,6 +139,8 @@ class OnlineDetector:
         max_gap_s, bridge_gap_s: a step between raw poses longer than max_gap_s is a dropout; one up
             to bridge_gap_s (default max_gap_s) is interpolated across, a longer one resets that
             vehicle's buffer (s).
+        max_plausible_speed_mps: a raw pose implying a faster move from the last accepted one is
+            dropped and counted ("implausible_jump"; the dataset builder's gate; default inf: none).
         future_tolerance_s, max_age_s: with ``now`` given to :meth:`push`, a pose stamped more than
             future_tolerance_s after now or max_age_s before it is dropped (counted per vehicle).
         threshold: Z_bar; default the detector's ``threshold`` (else 0.5).
@@ -149,7 +155,8 @@ class OnlineDetector:
                  clear_after_ticks: int = 4, absent_hold_ticks: int = 20, hold_near_box_m: float = 0.5,
                  min_travel_m: float = 0.5, threat_distance_m: float = 3.0, standing_clear_ticks: int = 20,
                  stopped_s: float = 2.0, stopped_travel_m: float = 0.1, bridge_gap_s: float | None = None,
-                 future_tolerance_s: float = 0.5, max_age_s: float = 2.0):
+                 future_tolerance_s: float = 0.5, max_age_s: float = 2.0,
+                 max_plausible_speed_mps: float = math.inf):
         det_L, det_rate = getattr(detector, "L", None), getattr(detector, "rate_hz", None)
         L = det_L if L is None else L
         rate_hz = det_rate if rate_hz is None else rate_hz
@@ -172,7 +179,8 @@ class OnlineDetector:
             threat_distance_m=float(threat_distance_m), standing_clear_ticks=int(standing_clear_ticks),
             stopped_s=float(stopped_s), stopped_travel_m=float(stopped_travel_m),
             bridge_gap_s=float(max_gap_s if bridge_gap_s is None else bridge_gap_s),
-            future_tolerance_s=float(future_tolerance_s), max_age_s=float(max_age_s))
+            future_tolerance_s=float(future_tolerance_s), max_age_s=float(max_age_s),
+            max_plausible_speed_mps=float(max_plausible_speed_mps))
         self.params.validate()
         self._new_buffer()  # checks early
         self.detector = detector
@@ -198,11 +206,13 @@ class OnlineDetector:
                    min_travel_m=params.min_travel_m, threat_distance_m=params.threat_distance_m,
                    standing_clear_ticks=params.standing_clear_ticks, stopped_s=params.stopped_s,
                    stopped_travel_m=params.stopped_travel_m, bridge_gap_s=params.bridge_gap_s,
-                   future_tolerance_s=params.future_tolerance_s, max_age_s=params.max_age_s)
+                   future_tolerance_s=params.future_tolerance_s, max_age_s=params.max_age_s,
+                   max_plausible_speed_mps=params.max_plausible_speed_mps)
 
     # ---- input -------------------------------------------------------------------------------
     def _new_buffer(self) -> PoseWindowBuffer:
-        return PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s, self.params.bridge_gap_s)
+        return PoseWindowBuffer(self.params.L, self.params.rate_hz, self.params.max_gap_s, self.params.bridge_gap_s,
+                                self.params.max_plausible_speed_mps)
 
     def track(self, vehicle_id: str) -> _Track:
         """The vehicle's track (buffer, counters), created on first use."""

@@ -7,8 +7,14 @@ at deployment is built exactly as the windows it was trained on.
 Sampling convention (shared by both paths): samples are taken on the ABSOLUTE time grid
 ``k / rate_hz`` (integer k), so the phase does not depend on where a recording starts. A sample
 at grid time g is the linear interpolation of the two raw poses around g (x, y, and yaw on the
-unwrapped angle, re-wrapped to [-pi, pi)). A gap between consecutive raw poses longer than
-``max_gap_s`` is a dropout: it is never interpolated across, the stream is split there.
+unwrapped angle, re-wrapped to [-pi, pi)).
+
+Gaps and outliers (:func:`gap_rule`, the one rule of both paths), judged against the last ACCEPTED
+raw pose: a step longer than ``bridge_gap_s`` splits the stream (online: resets the window) and the
+pose after it starts afresh wherever it is (a car carried elsewhere); otherwise a pose implying a
+speed above ``max_plausible_speed_mps`` is dropped ("implausible_jump": a mocap outlier or identity
+swap); otherwise a step longer than ``max_gap_s`` is a dropout that is interpolated across
+("bridged"). ``bridge_gap_s`` equal to ``max_gap_s`` splits at every dropout.
 Poses are (x m, y m, theta rad) in the world frame; windows are ordered oldest first.
 """
 from __future__ import annotations
@@ -19,11 +25,56 @@ from collections import Counter
 import numpy as np
 from minicity_common.geometry import wrap_angle, wrap_angle_scalar as _wrap_scalar
 
-def _check_params(rate_hz: float, max_gap_s: float) -> None:
+from minicity_common.pose_gate import ACCEPT, BRIDGE, IMPLAUSIBLE, RESET, gap_rule  # noqa: F401 (re-exported)
+
+
+def _check_params(rate_hz: float, max_gap_s: float, bridge_gap_s: float | None = None,
+                  max_plausible_speed_mps: float | None = None) -> tuple:
+    """Checked (bridge_gap_s, max_plausible_speed_mps); None -> max_gap_s and no speed gate (inf)."""
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"rate_hz must be a positive number of Hz, got {rate_hz!r}")
     if not (math.isfinite(max_gap_s) and max_gap_s > 0):
         raise ValueError(f"max_gap_s must be a positive number of seconds, got {max_gap_s!r}")
+    bridge_gap_s = max_gap_s if bridge_gap_s is None else bridge_gap_s
+    if not (math.isfinite(bridge_gap_s) and bridge_gap_s >= max_gap_s):
+        raise ValueError(f"bridge_gap_s must be a number of seconds >= max_gap_s ({max_gap_s}), got {bridge_gap_s!r}")
+    vmax = math.inf if max_plausible_speed_mps is None else max_plausible_speed_mps
+    if not (isinstance(vmax, (int, float)) and vmax > 0):     # inf allowed: no gate
+        raise ValueError(f"max_plausible_speed_mps must be > 0 m/s (.inf: no gate), got {max_plausible_speed_mps!r}")
+    return float(bridge_gap_s), float(vmax)
+
+
+def gate_stream(t: np.ndarray, xy: np.ndarray, max_gap_s: float, bridge_gap_s: float,
+                max_plausible_speed_mps: float) -> np.ndarray:
+    """bool[N]: the raw poses :func:`gap_rule` keeps, each judged against the last one kept.
+
+    Vectorized except around implausible steps, where the rule is applied pose by pose.
+    """
+    n = len(t)
+    keep = np.ones(n, bool)
+    if n < 2 or not math.isfinite(max_plausible_speed_mps):
+        return keep
+    dt = np.diff(t)
+    dist = np.hypot(*np.diff(xy, axis=0).T)
+    # poses whose step from the previous pose is implausible; between them every pose is kept
+    suspect = np.flatnonzero((dist > max_plausible_speed_mps * dt) & (dt <= bridge_gap_s)) + 1
+    last, k = 0, 0
+    i = 1
+    while i < n:
+        if last == i - 1:
+            while k < len(suspect) and suspect[k] < i:
+                k += 1
+            if k == len(suspect):
+                break
+            i, last = int(suspect[k]), int(suspect[k]) - 1
+        verdict = gap_rule(t[i] - t[last], math.hypot(xy[i, 0] - xy[last, 0], xy[i, 1] - xy[last, 1]),
+                           max_gap_s, bridge_gap_s, max_plausible_speed_mps)
+        if verdict == IMPLAUSIBLE:
+            keep[i] = False
+        else:
+            last = i
+        i += 1
+    return keep
 
 
 def _first_grid_index(t0: float, rate_hz: float) -> int:
@@ -39,19 +90,23 @@ def split_at_gaps(t: np.ndarray, max_gap_s: float) -> list[slice]:
     return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def resample(t, poses, rate_hz: float = 2.0, max_gap_s: float = 0.5):
-    """Resample a raw pose stream onto the grid ``k / rate_hz``.
+def resample(t, poses, rate_hz: float = 2.0, max_gap_s: float = 0.5, bridge_gap_s: float | None = None,
+             max_plausible_speed_mps: float | None = None, counts: Counter | None = None):
+    """Resample a raw pose stream onto the grid ``k / rate_hz``, as :class:`PoseWindowBuffer` does.
 
     Args:
         t: [N] strictly increasing timestamps (s), all finite.
         poses: [N, 3] (x m, y m, theta rad), all finite.
         rate_hz: output rate (Hz).
-        max_gap_s: a step between raw poses longer than this splits the stream (s).
+        max_gap_s, bridge_gap_s, max_plausible_speed_mps: the gap and outlier rule (module doc);
+            bridge_gap_s None = max_gap_s (split at every dropout), max_plausible_speed_mps None = no gate.
+        counts: if given, incremented as the buffer counts: "implausible_jump" (dropped poses),
+            "bridged" (dropouts interpolated across), "gaps" (splits).
 
     Returns:
         list of segments ``(t2 [M], poses2 [M, 3])``; segments without a grid point are omitted.
     """
-    _check_params(rate_hz, max_gap_s)
+    bridge_gap_s, vmax = _check_params(rate_hz, max_gap_s, bridge_gap_s, max_plausible_speed_mps)
     t = np.asarray(t, dtype=np.float64)
     poses = np.asarray(poses, dtype=np.float64)
     if t.ndim != 1 or poses.shape != (len(t), 3):
@@ -60,8 +115,16 @@ def resample(t, poses, rate_hz: float = 2.0, max_gap_s: float = 0.5):
         raise ValueError("resample: t and poses must be finite (drop NaN/inf poses first)")
     if len(t) > 1 and not (np.diff(t) > 0).all():
         raise ValueError("resample: timestamps must be strictly increasing (drop backwards/duplicate stamps first)")
+    keep = gate_stream(t, poses, max_gap_s, bridge_gap_s, vmax)
+    if not keep.all():
+        t, poses = t[keep], poses[keep]
+    if counts is not None:
+        steps = np.diff(t)
+        counts["implausible_jump"] += int(len(keep) - np.count_nonzero(keep))
+        counts["bridged"] += int(np.count_nonzero((steps > max_gap_s) & (steps <= bridge_gap_s)))
+        counts["gaps"] += int(np.count_nonzero(steps > bridge_gap_s))
     segments = []
-    for sl in split_at_gaps(t, max_gap_s):
+    for sl in split_at_gaps(t, bridge_gap_s):
         ts, ps = t[sl], poses[sl]
         k0 = _first_grid_index(ts[0], rate_hz)
         k1 = math.floor(ts[-1] * rate_hz) + 1
@@ -111,8 +174,12 @@ class PoseWindowBuffer:
     Feed raw (e.g. 100 Hz mocap) poses with :meth:`push`; read the window with :meth:`window`.
     ``push`` is O(1) amortized (scalar math and one row write into a preallocated ring).
 
+    ``max_gap_s``, ``bridge_gap_s``, ``max_plausible_speed_mps``: the gap and outlier rule of the
+    module doc (:func:`gap_rule`); None: bridge_gap_s = max_gap_s, no speed gate.
+
     Attributes:
-        dropped: Counter of rejected raw poses by reason ("non_finite", "out_of_order", "duplicate").
+        dropped: Counter of rejected raw poses by reason ("non_finite", "out_of_order", "duplicate",
+            "implausible_jump").
         gaps: number of resets caused by a step longer than ``max_gap_s`` (or ``bridge_gap_s``).
         bridged: number of short dropouts (a step longer than ``max_gap_s`` but at most
             ``bridge_gap_s``) interpolated across instead of resetting the window.
@@ -120,17 +187,16 @@ class PoseWindowBuffer:
         last_sample_time: grid time (s) of the newest sample, or None.
     """
 
-    def __init__(self, L: int = 20, rate_hz: float = 2.0, max_gap_s: float = 0.5, bridge_gap_s: float | None = None):
+    def __init__(self, L: int = 20, rate_hz: float = 2.0, max_gap_s: float = 0.5, bridge_gap_s: float | None = None,
+                 max_plausible_speed_mps: float | None = None):
         if int(L) != L or L < 1:
             raise ValueError(f"window length L must be a positive integer, got {L!r}")
-        _check_params(rate_hz, max_gap_s)
-        bridge_gap_s = max_gap_s if bridge_gap_s is None else bridge_gap_s
-        if not (math.isfinite(bridge_gap_s) and bridge_gap_s >= max_gap_s):
-            raise ValueError(f"bridge_gap_s must be a number of seconds >= max_gap_s ({max_gap_s}), got {bridge_gap_s!r}")
+        bridge_gap_s, vmax = _check_params(rate_hz, max_gap_s, bridge_gap_s, max_plausible_speed_mps)
         self.L = int(L)
         self.rate_hz = float(rate_hz)
         self.max_gap_s = float(max_gap_s)
-        self.bridge_gap_s = float(bridge_gap_s)
+        self.bridge_gap_s = bridge_gap_s
+        self.max_plausible_speed_mps = vmax
         self._ring = np.empty((self.L, 3))
         self.dropped: Counter = Counter()
         self.gaps = 0
@@ -172,11 +238,16 @@ class PoseWindowBuffer:
             if t == t_prev:
                 self.dropped["duplicate"] += 1
                 return False
-            if t - t_prev > self.bridge_gap_s:
+            verdict = gap_rule(t - t_prev, math.hypot(x - prev[1], y - prev[2]), self.max_gap_s,
+                               self.bridge_gap_s, self.max_plausible_speed_mps)
+            if verdict == IMPLAUSIBLE:
+                self.dropped[IMPLAUSIBLE] += 1
+                return False
+            if verdict == RESET:
                 self.gaps += 1
                 self.reset()
                 prev = None
-            elif t - t_prev > self.max_gap_s:
+            elif verdict == BRIDGE:
                 self.bridged += 1    # a short dropout: interpolated across, the window stays
         rate = self.rate_hz
         if prev is None:

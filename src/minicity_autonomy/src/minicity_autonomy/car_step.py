@@ -45,12 +45,18 @@ DRIVING = "driving"
 class LocalizationParams:
     body_offset_x: float = 0.165   # m, mocap rigid-body origin ahead of base_link (rear axle)
     speed_window: float = 0.1      # s, speed from the pose this long ago
+    max_plausible_speed_mps: float = 3.0   # m/s, a pose implying more is a mocap outlier (dropped)
 
     def validate(self, origin: str):
-        require_finite(origin, body_offset_x=self.body_offset_x, speed_window=self.speed_window)
+        require_finite(origin, body_offset_x=self.body_offset_x, speed_window=self.speed_window,
+                       max_plausible_speed_mps=self.max_plausible_speed_mps)
         if not self.speed_window > 0:
             raise ParameterError(f"{origin}: 'speed_window' must be > 0 s, got {self.speed_window!r}")
+        if not self.max_plausible_speed_mps > 0:
+            raise ParameterError(f"{origin}: 'max_plausible_speed_mps' must be > 0 m/s, "
+                                 f"got {self.max_plausible_speed_mps!r}")
         self.body_offset_x, self.speed_window = float(self.body_offset_x), float(self.speed_window)
+        self.max_plausible_speed_mps = float(self.max_plausible_speed_mps)
 
 
 @dataclass
@@ -151,7 +157,8 @@ class CarStep:
     def _reset_sensing(self):
         loc = self.params.localization
         self.localization = MocapLocalization(loc.body_offset_x, loc.speed_window,
-                                              self.params.planner.localization_timeout)
+                                              self.params.planner.localization_timeout,
+                                              max_plausible_speed_mps=loc.max_plausible_speed_mps)
         self.perceived = PerceivedCars()
 
     # ---- inputs -------------------------------------------------------------------------------

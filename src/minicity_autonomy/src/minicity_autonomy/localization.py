@@ -9,12 +9,18 @@ then, see :mod:`minicity_autonomy.perceived`).
 import collections
 import math
 
+from minicity_common.pose_gate import IMPLAUSIBLE, RESET, gap_rule
+
 
 class MocapLocalization:
     def __init__(self, body_offset_x: float = 0.165, speed_window: float = 0.1, timeout: float = 0.5,
-                 history_s: float = 1.0):
+                 history_s: float = 1.0, max_plausible_speed_mps: float = math.inf):
         if not speed_window > 0 or not timeout > 0 or not history_s > 0:
             raise ValueError("localization: speed_window, timeout and history_s must be > 0 s")
+        if not max_plausible_speed_mps > 0:
+            raise ValueError(f"localization: max_plausible_speed_mps must be > 0 m/s, got {max_plausible_speed_mps!r}")
+        self.max_plausible_speed_mps = float(max_plausible_speed_mps)
+        self.implausible = 0
         self.body_offset_x, self.speed_window, self.timeout = float(body_offset_x), float(speed_window), float(timeout)
         self.history_s = float(history_s)
         self._history = collections.deque()
@@ -28,6 +34,19 @@ class MocapLocalization:
             self.rejected += 1
             return False
         bx, by = x - self.body_offset_x * math.cos(yaw), y - self.body_offset_x * math.sin(yaw)
+        if self._history:
+            # a mocap outlier or identity swap; after a gap longer than the timeout the car may be
+            # anywhere (carried), so the pose starts afresh
+            t_last, x_last, y_last, _ = self._history[-1]
+            verdict = gap_rule(t - t_last, math.hypot(bx - x_last, by - y_last), self.timeout, self.timeout,
+                               self.max_plausible_speed_mps)
+            if verdict == IMPLAUSIBLE:
+                self.rejected += 1
+                self.implausible += 1
+                return False
+            if verdict == RESET:      # no speed across the gap
+                self._history.clear()
+                self.speed = None
         self._history.append((t, bx, by, yaw))
         self._past.append((t, bx, by, yaw))
         while len(self._past) > 1 and self._past[0][0] < t - self.history_s:

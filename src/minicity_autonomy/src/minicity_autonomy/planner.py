@@ -694,9 +694,11 @@ class Planner:
 
     def _body_in_box(self, iid: str, x: float, y: float, yaw: float) -> bool:
         """Does a car at rear-axle pose (x, y, yaw) reach into the box of ``iid`` (a car standing
-        up to ``stop_tolerance`` past its stop point does not)?"""
+        up to ``stop_tolerance`` past its stop point does not; a car leaving it does until its rear
+        bumper is out, e.g. one that stopped there when its localization was lost)?"""
         reach = max(self.params.car_front_reach - self.params.stop_tolerance, 0.0)
-        for u in (0.0, 0.5 * reach, reach):
+        rear_overhang = max(self.params.car_length - self.params.car_front_reach, 0.0)
+        for u in (-rear_overhang, 0.0, 0.5 * reach, reach):
             if self.map.in_intersection(x + u * math.cos(yaw), y + u * math.sin(yaw)) == iid:
                 return True
         return False
@@ -831,6 +833,10 @@ class Planner:
         self._remember_seen(t, cars_bl, (x, y, yaw))
         v_now = measured_speed if measured_speed is not None else speed
         dist_stop = self.map.distance_to_stop_line(lane.id, s) if lane.kind == "road" else math.inf
+        if pose_stamp is not None and math.isfinite(dist_stop):
+            # the car has driven on since its pose (a mocap dropout or occlusion ages it up to the
+            # localization timeout): hold as if it were as far along as it can be
+            dist_stop -= max(v_now, 0.0) * max(t - pose_stamp, 0.0)
         if not p.ignore_traffic_rules and math.isfinite(dist_stop):
             stop_lane = self._stop_lane_ahead(lane.id)
             to_stop_point = dist_stop - p.stop_line_margin

@@ -50,6 +50,11 @@
 #                     end {intersection|roundabout: id, arm} (optional, checked to within
 #                     connect_tolerance), speed_limit m/s (optional),
 #                     lanes {forward: {id, successors?, speed_limit?}, backward: {...}}}
+#   mocap_occlusion_zones (optional, default none): list of {id, polygon [[x, y], ...] m (world
+#                     frame, >= 3 vertices), occlusion_rate_multiplier (>= 0; the mocap's
+#                     occlusion_rate_per_s is multiplied by it for a car whose rigid body is inside:
+#                     a building hides it from part of the cameras)}. Read by the SIL mocap
+#                     (minicity_sim.mocap.Mocap occlusion_zones).
 #   Lanes ending at an intersection arm get the turn paths through the box as successors, lanes
 #   ending at a roundabout arm its entry; other lanes must list successors explicitly.
 #
@@ -184,3 +189,16 @@ roads:
     lanes:
       forward: {id: R1_block_ccw}
       backward: {id: R1_block_cw}
+
+# Where the mocap loses cars more often. The map draws no buildings; these assume one on the corner of
+# the central block next to I1 (a model house at x 1.0..4.5, y 1.0..4.5, an assumed spot),
+# which hides the two lane pairs along its south side (road i1_i2) and its west side (road i1_i3)
+# from the cameras on the far walls. x10 of mocap.yaml's 0.01/s: 0.1 occlusions/s there, about one
+# per pass of a 3 m zone at 0.3 m/s.
+mocap_occlusion_zones:
+  - id: block_sw_south
+    polygon: [[1.5, -0.5], [4.5, -0.5], [4.5, 0.5], [1.5, 0.5]]
+    occlusion_rate_multiplier: 10.0
+  - id: block_sw_west
+    polygon: [[-0.5, 1.5], [0.5, 1.5], [0.5, 4.5], [-0.5, 4.5]]
+    occlusion_rate_multiplier: 10.0

@@ -7,7 +7,8 @@ centre lines, turn paths through each intersection box, the circulating lanes, e
 each roundabout, painted markings, stop and yield lines, entrance zones and the successor graph.
 An intersection also carries its control mode (``reservation`` or ``signal``) and, when it has one,
 its fixed-time signal plan (:class:`SignalPlan`; the controller is
-``intersection_manager.signal_plan``). All coordinates are in the ``world`` frame, metres and
+``intersection_manager.signal_plan``). Optional ``mocap_occlusion_zones`` (:class:`OcclusionZone`)
+mark where buildings hide cars from the motion-capture cameras. All coordinates are in the ``world`` frame, metres and
 radians (REP-103); times in seconds.
 """
 from __future__ import annotations
@@ -244,6 +245,26 @@ class _PolygonTest:
         return out
 
 
+class OcclusionZone:
+    """A world-frame polygon where the mocap loses cars more often (a building in the cameras' view).
+
+    ``rate_multiplier``: factor on the mocap occlusion rate of a car whose rigid body is inside.
+    """
+
+    def __init__(self, zone_id: str, polygon, rate_multiplier: float):
+        self.id = str(zone_id)
+        self.polygon = np.asarray(polygon, float)
+        self.rate_multiplier = float(rate_multiplier)
+        self._test = _PolygonTest(self.polygon)
+
+    def contains(self, xy) -> np.ndarray:
+        """bool[N]: which points [N,2] are inside."""
+        return self._test(xy)
+
+    def __repr__(self):
+        return f"OcclusionZone({self.id!r}, {len(self.polygon)} vertices, x{self.rate_multiplier:g})"
+
+
 def points_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Even-odd ray casting, vectorised over points: bool[N] for xy [N,2] in polygon [K,2]."""
     return _PolygonTest(poly)(xy)
@@ -367,13 +388,14 @@ class CityMap:
     """A loaded HD map with geometric queries. Build with :func:`load_map`."""
 
     def __init__(self, name, lane_width, lanes, markings, intersections, source=None,
-                 sample_step=0.02, roundabouts=None):
+                 sample_step=0.02, roundabouts=None, mocap_occlusion_zones=None):
         self.name = name
         self.lane_width = float(lane_width)
         self.lanes: dict[str, Lane] = lanes
         self.markings: list[Marking] = markings
         self.intersections: dict[str, Intersection] = intersections
         self.roundabouts: dict[str, Roundabout] = dict(roundabouts or {})
+        self.mocap_occlusion_zones: list[OcclusionZone] = list(mocap_occlusion_zones or [])
         self.source = source
         self.sample_step = sample_step
         self._index()
@@ -833,7 +855,7 @@ def load_map(path_or_name: str = "minicity") -> CityMap:
 
 
 TOP_KEYS = ("name", "lane_width", "sample_step", "speed_limit", "connect_tolerance", "line_width",
-            "intersections", "roundabouts", "roads")
+            "intersections", "roundabouts", "roads", "mocap_occlusion_zones")
 INTERSECTION_KEYS = ("id", "center", "half_size", "entrance_length", "arms", "control", "signal_plan")
 ROUNDABOUT_KEYS = ("id", "center", "radius", "entry_radius", "arm_distance", "entrance_length", "arms")
 SIGNAL_PLAN_KEYS = ("offset", "phases")
@@ -843,6 +865,28 @@ ROAD_END_KEYS = ("intersection", "roundabout", "arm", "pose")
 NODE_KINDS = ("intersection", "roundabout")
 SEGMENT_KEYS = ("straight", "arc", "radius")
 LANE_KEYS = ("id", "speed_limit", "successors")
+OCCLUSION_ZONE_KEYS = ("id", "polygon", "occlusion_rate_multiplier")
+
+
+def _occlusion_zones(doc, spec: _Spec) -> list:
+    zones = []
+    for k, zd in enumerate(spec.get(doc, "mocap_occlusion_zones", "top level", list, [])):
+        where = f"mocap_occlusion_zones[{k}]"
+        spec.only(zd, where, OCCLUSION_ZONE_KEYS)
+        zone_id = spec.get(zd, "id", where, str)
+        where = f"mocap occlusion zone {zone_id!r}"
+        if any(z.id == zone_id for z in zones):
+            raise spec.err(where, "duplicate id")
+        poly = spec.get(zd, "polygon", where, list)
+        if (len(poly) < 3 or not all(isinstance(v, list) and len(v) == 2 and all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v)
+                for v in poly)):
+            raise spec.err(where, f"key 'polygon' must be a list of at least 3 [x, y] points (m), got {poly!r}")
+        mult = spec.num(zd, "occlusion_rate_multiplier", where)
+        if mult < 0:
+            raise spec.err(where, f"key 'occlusion_rate_multiplier' must be >= 0, got {mult!r}")
+        zones.append(OcclusionZone(zone_id, poly, mult))
+    return zones
 
 
 def _build(doc, spec: _Spec) -> CityMap:
@@ -1105,4 +1149,4 @@ def _build(doc, spec: _Spec) -> CityMap:
             raise spec.err(f"lane {lid!r}", "dead end: no successors and it does not reach an "
                            "intersection arm")
     return CityMap(name, lw, lanes, markings, intersections, source=spec.path, sample_step=step,
-                   roundabouts=roundabouts)
+                   roundabouts=roundabouts, mocap_occlusion_zones=_occlusion_zones(doc, spec))

@@ -21,8 +21,8 @@ Composes the library objects the ROS nodes use, wired the way the nodes wire the
   :class:`~intersection_manager.intersection_step.SignalControllerStep`, whose lights reach every
   client every 0.5 s as the node's latched ``signal_state`` does).
 
-The in-process hops have no latency (the ROS hops take a few ms; the mocap poses carry the sim
-node's stamps).
+The in-process hops have no latency of their own (the ROS hops take a few ms); the mocap frames
+arrive as the sim node publishes them, ``latency_s`` (mocap.yaml) after the capture stamp they carry.
 Differences from ROS: none in the logic; the reservation manager knows the flagged car's position
 from the first flag (the node subscribes to its pose on the first flag and uses the whole box once).
 
@@ -314,7 +314,8 @@ class BatchCity:
 
         self.world = World(self.map, n, rng=np.random.default_rng(s_world), dt=world_dt_s, names=self.names,
                            spawn=False)
-        self.mocap = Mocap(MocapParams.from_yaml(), n, np.random.default_rng(s_mocap))
+        self.mocap = Mocap(MocapParams.from_yaml(), n, np.random.default_rng(s_mocap),
+                           occlusion_zones=self.map.mocap_occlusion_zones)
         if lane_observation:
             self.lanes = LaneObservationModel(LaneObservationParams.from_yaml(), n, np.random.default_rng(s_lanes))
         else:
@@ -403,6 +404,8 @@ class BatchCity:
         self._rec = {k: [] for k in ("t", "poses", "speeds", "in_box", "warned", "safety_stop", "permission",
                                      "stop_line_margin")}
         self._inside = np.zeros(n, bool)
+        self.hidden = np.zeros(n, bool)    # cars outside the mocap volume (a person carries them)
+        self.last_mocap = []               # the mocap frames the last step delivered (MocapSample)
 
     # ---- the car side: what nodes/autonomy's service call and release topic reach ----------------
     def _reserve(self, i, t, request):
@@ -516,16 +519,18 @@ class BatchCity:
                                        "x": round(ev.x, 3), "y": round(ev.y, 3),
                                        "near_box": bool(self.map.near_intersection_many([[ev.x, ev.y]],
                                                                                          self.near_box_margin_m)[0])})
-        sample = self.mocap.poll(t, w.poses)
-        if sample is not None:
-            self.fleet.on_mocap(t, sample[1], sample[2])     # the cars' localization (the sim node's stamp)
-        if sample is not None and self.detector is not None:
-            stamp, visible, noisy = sample
-            poses = [MocapPose.from_yaw(self.names[j], stamp, *noisy[j]) for j in np.flatnonzero(visible)]
-            for iid, step in self.intersections.items():
-                out = step.step(t, poses)
-                if out is not None:
-                    self._record_tick(iid, t, out)
+        self.last_mocap = self.mocap.poll(t, w.poses)    # frames delivered now, stamped at capture
+        if self.hidden.any():                             # carried out of the mocap volume
+            self.last_mocap = [s._replace(visible=s.visible & ~self.hidden) for s in self.last_mocap]
+        for sample in self.last_mocap:
+            self.fleet.on_mocap(sample.stamp, sample.visible, sample.poses)   # the cars' localization
+            if self.detector is not None:
+                poses = [MocapPose.from_yaw(self.names[j], sample.stamp, *sample.poses[j])
+                         for j in np.flatnonzero(sample.visible)]
+                for iid, step in self.intersections.items():
+                    out = step.step(t, poses)
+                    if out is not None:
+                        self._record_tick(iid, t, out)
         if t + 1e-9 >= self._next_signal_t:
             self._heartbeat(t)
             self._next_signal_t += self._signal_period

@@ -19,6 +19,13 @@ def add_arguments(parser):
     parser.add_argument("--compression", choices=("none", "lz4", "bz2"), default=None, help="bag compression (default none)")
     parser.add_argument("--handover", choices=("respawn", "end", "none"), default=None,
                         help="off-road / stuck car: put back on the lane, end the run, or only record (default respawn)")
+    parser.add_argument("--scenario", choices=("free", "city_traffic"), default=None,
+                        help="free: one mode per car per run, no intersection computers; city_traffic: the batch "
+                             "city with lights, missions and failures that start mid-run (default from generate.yaml: free)")
+    parser.add_argument("--map", dest="map_name", default=None,
+                        help="HD map name or yaml path (default from generate.yaml: minicity, the figure-eight)")
+    parser.add_argument("--severity", type=float, nargs=2, metavar=("LOW", "HIGH"), default=None,
+                        help="severity range [0, 1] of the failing profiles (default each profile's own range)")
     parser.add_argument("--config", default=None, help="generate yaml (default the package's config/generate.yaml)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -28,7 +35,8 @@ def run(args) -> int:
 
     try:
         params = GenerateParams.from_yaml(args.config or DEFAULT_CONFIG, run_minutes=args.run_minutes,
-                                          compression=args.compression, handover=args.handover)
+                                          compression=args.compression, handover=args.handover,
+                                          scenario=args.scenario, severity=args.severity, map_name=args.map_name)
         modes = [m.strip() for m in args.modes.split(",") if m.strip()]
         manifest = generate(args.out, args.hours, modes, args.cars, args.seed, args.workers, params,
                             camera=args.camera, progress=not args.no_progress)

@@ -91,12 +91,14 @@ class AutonomyDriver:
         route: optional scripted list of lane ids to start with.
         lane_source: "map_lines" (the FleetDriver's SIL stand-in for the camera when no detection
             callable is given) or "none" (map only).
+        severity: the failure severity of the draw (None: the profile's own range; a number in [0, 1]
+            or (low, high)); see :func:`failure_injection.profiles.draw_parameters`.
     """
 
     def __init__(self, city_map, profile=None, rng=None, planner_params: PlannerParams = None,
                  controller_params: ControllerParams = None, limits: Limits = None, mux_params: MuxParams = None,
                  route=None, lane_source: str = "map_lines", parameters: dict = None,
-                 autonomy_params: AutonomyParams = None):
+                 autonomy_params: AutonomyParams = None, severity=None):
         if lane_source not in ("map_lines", "none"):
             raise ValueError(f"AutonomyDriver: lane_source must be 'map_lines' or 'none', got {lane_source!r}")
         self.map = city_map
@@ -110,7 +112,7 @@ class AutonomyDriver:
         self.mux = CommandMux(mux_params, limits or mux_params.limits)
         self.lane_source = lane_source
         self.car = CarStep(city_map, params, self.rng, route=route)
-        self.set_profile(profile, parameters=parameters)
+        self.set_profile(profile, parameters=parameters, severity=severity)
 
     # the car step's parts, for scenarios and evaluations
     @property
@@ -126,8 +128,9 @@ class AutonomyDriver:
         return self.car.reckless
 
     # ---- configuration ----------------------------------------------------------------------
-    def set_profile(self, profile, parameters: dict = None):
-        """(Re)configure for a failure profile; draws its parameters unless ``parameters`` is given."""
+    def set_profile(self, profile, parameters: dict = None, severity=None):
+        """(Re)configure for a failure profile; draws its parameters (at ``severity``: None = the
+        profile's range, a number in [0, 1] or (low, high)) unless ``parameters`` is given."""
         from failure_injection.injection import ActiveFailure
         from failure_injection.profiles import draw_parameters
 
@@ -135,7 +138,7 @@ class AutonomyDriver:
         if parameters is not None:
             drawn = dict(parameters)
         elif self.profile is not None:
-            drawn = draw_parameters(self.profile, self.rng)
+            drawn = draw_parameters(self.profile, self.rng, severity)
         else:
             drawn = {}
         self.parameters = drawn
@@ -202,6 +205,7 @@ class FleetDriver:
     ``(i, t, reservation_id)``. ``mocap``: None = the fleet samples its own motion capture every
     world step (mocap.yaml, seeded from ``seed``); "external" = the caller polls its Mocap and
     passes each sample to :meth:`on_mocap`. ``outputs`` holds the last DriverOutput per car.
+    ``driver_kw`` go to every :class:`AutonomyDriver` (e.g. ``severity=(0.1, 0.3)``).
 
     Building it registers a per-step sensing hook on the world (own mocap, perception reports);
     register the fleet itself afterwards so the cars sense before they plan.
@@ -227,21 +231,22 @@ class FleetDriver:
         self.outputs = [None] * n
         self.perception = perception or PerceptionParams.from_yaml()
         self._next_sense = world.t
-        self.mocap = Mocap(MocapParams.from_yaml(), n, np.random.default_rng(seeds[n])) if mocap is None else None
+        self.mocap = (Mocap(MocapParams.from_yaml(), n, np.random.default_rng(seeds[n]),
+                            occlusion_zones=world.map.mocap_occlusion_zones) if mocap is None else None)
         world.add_driver(self._sense)
 
     # ---- what the cars' sensors deliver --------------------------------------------------------
     def on_mocap(self, t: float, visible, body_poses):
-        """One motion-capture sample: every visible car gets its (noisy) body pose stamped ``t``."""
+        """One delivered motion-capture frame: every visible car gets its (noisy) body pose stamped
+        ``t``, the frame's capture stamp (``MocapSample.stamp``)."""
         for j in np.flatnonzero(visible):
             self.drivers[j].car.on_pose(t, *body_poses[j])
 
     def _sense(self, world):
         t = world.t
         if self.mocap is not None:
-            sample = self.mocap.poll(t, world.poses)
-            if sample is not None:
-                self.on_mocap(t, sample[1], sample[2])
+            for sample in self.mocap.poll(t, world.poses):
+                self.on_mocap(sample.stamp, sample.visible, sample.poses)
         if t + 1e-9 >= self._next_sense:
             from minicity_sim.perception import perceived_cars
 

@@ -47,6 +47,7 @@ DEFAULT_CONFIG = CONFIG_DIR / "generate.yaml"
 MANIFEST_NAME = "generate_manifest.json"
 HANDOVER_POLICIES = ("respawn", "end", "none")
 COMPRESSIONS = ("none", "lz4", "bz2")
+SCENARIOS = ("free", "city_traffic")
 
 
 @dataclass
@@ -69,6 +70,13 @@ class GenerateParams:
     status_topic: str = "/{car}/failure_status"
     command_topic: str = "/{car}/ackermann_cmd"
     collision_topic: str = "/sim/collisions"
+    scenario: str = "free"
+    severity: tuple = ()
+    onset_s: tuple = (30.0, 180.0)
+    from_start_fraction: float = 0.25
+    recover_fraction: float = 0.3
+    failure_duration_s: tuple = (60.0, 120.0)
+    min_phase_s: float = 20.0
 
     def validate(self, source: str = "generate params") -> None:
         for name in ("run_minutes", "control_period_s", "world_dt_s", "off_road_handover_s", "stuck_timeout_s",
@@ -92,6 +100,31 @@ class GenerateParams:
         for name in ("status_topic", "command_topic"):
             if "{car}" not in getattr(self, name):
                 raise ValueError(f"{source}: {name} must contain {{car}}, got {getattr(self, name)!r}")
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"{source}: scenario must be one of {', '.join(SCENARIOS)}, got {self.scenario!r}")
+        sev = self.severity
+        if sev is None or (isinstance(sev, (list, tuple)) and len(sev) == 0):
+            self.severity = ()
+        elif (not isinstance(sev, (list, tuple)) or len(sev) != 2
+              or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in sev)
+              or not 0.0 <= sev[0] <= sev[1] <= 1.0):
+            raise ValueError(f"{source}: severity must be [] (each profile's own range) or [low, high] with "
+                             f"0 <= low <= high <= 1, got {sev!r}")
+        else:
+            self.severity = (float(sev[0]), float(sev[1]))
+        self.schedule_params(source)
+
+    def schedule_params(self, source: str = "generate params"):
+        """The city-traffic scenario's failure schedule settings."""
+        from failure_injection.schedule import ScheduleParams
+
+        try:
+            sp = ScheduleParams(self.onset_s, self.from_start_fraction, self.recover_fraction,
+                                self.failure_duration_s, self.min_phase_s)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {str(exc).removeprefix('failure schedule: ')}") from None
+        self.onset_s, self.failure_duration_s = sp.onset_s, sp.failure_duration_s
+        return sp
 
     def __post_init__(self):
         self.validate()
@@ -124,10 +157,12 @@ def plan_runs(hours: float, modes, n_cars: int = 1, seed: int = 0, run_minutes: 
     modes = list(modes)
     if not modes:
         raise ValueError("--modes: give at least one mode")
+    from failure_injection.profiles import available_profiles
+
     for m in modes:
-        if m not in MODES and not Path(m).suffix:
-            raise ValueError(f"--modes: unknown mode {m!r}; expected a subset of {', '.join(MODES)} "
-                             "(or profile yaml paths)")
+        if m not in MODES and m not in available_profiles() and not Path(m).suffix:
+            raise ValueError(f"--modes: unknown mode {m!r}; expected a subset of {', '.join(MODES)}, a profile "
+                             f"({', '.join(available_profiles())}) or profile yaml paths")
         load_profile(m)  # a bad profile fails here, before any worker starts
     run_s = run_minutes * 60.0
     total_s = hours * 3600.0
@@ -173,7 +208,7 @@ def simulate_run(spec: RunSpec, params: GenerateParams, out_dir) -> dict:
     try:
         if bag_path.exists():          # regenerating into the same directory overwrites the run
             bag_path.unlink()
-        entry.update(_simulate(spec, params, bag_path))
+        entry.update((_simulate_city if params.scenario == "city_traffic" else _simulate)(spec, params, bag_path))
         entry["status"] = "ok"
     except Exception as exc:  # noqa: BLE001 - reported in the manifest, the other runs go on
         entry["status"] = "failed"
@@ -203,7 +238,7 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
     names = [f"car{j + 1}" for j in range(n)]
     world = World(city, n, rng=np.random.default_rng(s_world), dt=params.world_dt_s, names=names)
     mocap_params = MocapParams.from_yaml()
-    mocap = Mocap(mocap_params, n, np.random.default_rng(s_mocap))
+    mocap = Mocap(mocap_params, n, np.random.default_rng(s_mocap), occlusion_zones=city.mocap_occlusion_zones)
     lane_params = (LaneObservationParams.from_yaml(params.lane_observation) if params.lane_observation
                    else LaneObservationParams.from_yaml())
     if spec.camera:
@@ -217,19 +252,8 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
     epoch = float(params.epoch_s)
     pose_topics = [mocap_params.topic(c) for c in names]
     cmd_topics = [params.command_topic.format(car=c) for c in names]
-    cars = []
-    for j, drv in enumerate(fleet.drivers):
-        st = drv.status()
-        cars.append({"name": names[j], "mode": st["mode"], "unsafe": st["unsafe"], "profile": st["profile"],
-                     "parameters": dict(zip(st["param_names"], st["param_values"])), "handovers": [],
-                     "road_departures": 0, "collisions": 0, "distance_m": 0.0, "pose_messages": 0})
-    off_since = np.full(n, np.nan)
-    anchor = world.poses[:, :2].copy()
-    anchor_t = np.zeros(n)
-    carried_until = np.full(n, -np.inf)   # handover: out of the mocap volume until then
-    pending_place = np.zeros(n, bool)
-    ended = [None]
-    last_xy = world.poses[:, :2].copy()
+    cars = [_car_entry(names[j], drv.status()) for j, drv in enumerate(fleet.drivers)]
+    handovers = _Handovers(params, world, city, cars)
     compression = None if params.compression == "none" else params.compression
 
     with BagWriter(bag_path, compression=compression) as bag:
@@ -238,51 +262,13 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
             bag.write_failure_status(params.status_topic.format(car=names[j]), epoch, names[j], st["mode"],
                                      st["unsafe"], st["profile"], st["param_names"], st["param_values"])
 
-        def handover(j, t, reason):
-            cars[j]["handovers"].append({"t": round(t, 3), "reason": reason,
-                                         "x": round(float(world.poses[j, 0]), 3), "y": round(float(world.poses[j, 1]), 3)})
-            if params.handover == "end":
-                ended[0] = f"{names[j]} {reason}"
-            elif params.handover == "respawn":
-                world.frozen[j] = True
-                carried_until[j] = t + params.handover_gap_s
-                pending_place[j] = True
-            off_since[j] = np.nan
-            anchor[j] = world.poses[j, :2]
-            anchor_t[j] = t + params.handover_gap_s
-
         def drive(w):
             t = w.t
-            for j in np.flatnonzero(pending_place & (t >= carried_until)):
-                x, y, yaw = _lane_pose_near(city, *w.poses[j])
-                w.place(int(j), x, y, yaw)
-                fleet.drivers[j].car.relocalize()          # carried elsewhere: localize from the new poses
-                pending_place[j] = False
-                last_xy[j] = (x, y)
+            handovers.place_due(t, fleet.drivers)
             steer, speed = fleet(w)
             for j in range(n):
                 bag.write_ackermann(cmd_topics[j], epoch + t, float(steer[j]), float(speed[j]))
-            xy = w.poses[:, :2]
-            step = np.hypot(*(xy - last_xy).T)
-            for j in range(n):
-                if not pending_place[j]:
-                    cars[j]["distance_m"] += float(step[j])
-            last_xy[:] = xy
-            for j in range(n):
-                if pending_place[j]:
-                    continue
-                if w.off_road[j]:
-                    if math.isnan(off_since[j]):
-                        off_since[j] = t
-                    elif t - off_since[j] >= params.off_road_handover_s:
-                        handover(j, t, "off_road")
-                        continue
-                else:
-                    off_since[j] = np.nan
-                if np.hypot(*(xy[j] - anchor[j])) >= params.stuck_min_progress_m:
-                    anchor[j], anchor_t[j] = xy[j], t
-                elif t - anchor_t[j] >= params.stuck_timeout_s:
-                    handover(j, t, "stuck")
+            handovers.check(t)
             return steer, speed
 
         world.add_driver(drive, params.control_period_s)
@@ -291,30 +277,210 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
         for _ in range(n_steps):
             events = world.step()
             t = world.t
-            sample = mocap.poll(t, world.poses)
-            if sample is not None:
-                _, visible, noisy = sample     # stamped with the world time of the pose, as the sim node does
-                visible = visible & (carried_until <= t)
-                fleet.on_mocap(t, visible, noisy)
-                for j in np.flatnonzero(visible):
-                    x, y, yaw = noisy[j]
-                    bag.write_pose(pose_topics[j], epoch + t, x, y, yaw, frame_id)
-                    cars[j]["pose_messages"] += 1
-            for ev in events:
-                for j in ev.cars:
-                    cars[j]["collisions" if ev.kind == "collision" else "road_departures"] += 1
-                if params.write_collisions:
-                    _write_collision(bag, params.collision_topic, epoch + ev.t, ev, names)
-            if ended[0]:
+            for sample in mocap.poll(t, world.poses):   # delivered now (t), stamped at capture, as the sim node
+                visible = sample.visible & handovers.visible(sample.stamp)
+                fleet.on_mocap(sample.stamp, visible, sample.poses)
+                _write_poses(bag, pose_topics, epoch, sample._replace(visible=visible), t, frame_id, cars)
+            _write_events(bag, params, epoch, events, cars, names)
+            if handovers.ended:
                 break
+    return _run_entry(world, cars, handovers.ended, int(lanes.frames))
+
+
+class _Handovers:
+    """The paper's human intervention (module doc): a car off the road for ``off_road_handover_s``
+    or without progress for ``stuck_timeout_s`` is handed over by ``params.handover``; every
+    handover lands in its car's manifest entry (``cars``)."""
+
+    def __init__(self, params: GenerateParams, world, city, cars):
+        n = world.n
+        self.params, self.world, self.city, self.cars = params, world, city, cars
+        self.off_since = np.full(n, np.nan)
+        self.anchor = world.poses[:, :2].copy()
+        self.anchor_t = np.zeros(n)
+        self.carried_until = np.full(n, -np.inf)   # respawn: out of the mocap volume until then
+        self.pending_place = np.zeros(n, bool)
+        self.ended = None
+        self.last_xy = world.poses[:, :2].copy()
+
+    def visible(self, t: float) -> np.ndarray:
+        """bool[N]: the cars inside the mocap volume at ``t`` (s)."""
+        return self.carried_until <= t
+
+    def _hand_over(self, j, t, reason):
+        w, p = self.world, self.params
+        self.cars[j]["handovers"].append({"t": round(t, 3), "reason": reason,
+                                          "x": round(float(w.poses[j, 0]), 3), "y": round(float(w.poses[j, 1]), 3)})
+        if p.handover == "end":
+            self.ended = f"{self.cars[j]['name']} {reason}"
+        elif p.handover == "respawn":
+            w.frozen[j] = True
+            self.carried_until[j] = t + p.handover_gap_s
+            self.pending_place[j] = True
+        self.off_since[j] = np.nan
+        self.anchor[j] = w.poses[j, :2]
+        self.anchor_t[j] = t + p.handover_gap_s
+
+    def place_due(self, t: float, drivers):
+        """Put the carried cars whose gap is over back on the nearest lane; they relocalize."""
+        w = self.world
+        for j in np.flatnonzero(self.pending_place & (t >= self.carried_until)):
+            x, y, yaw = _lane_pose_near(self.city, *w.poses[j])
+            w.place(int(j), x, y, yaw)
+            drivers[j].car.relocalize()          # carried elsewhere: localize from the new poses
+            self.pending_place[j] = False
+            self.last_xy[j] = (x, y)
+
+    def check(self, t: float):
+        """Distance driven, then the off-road and stuck timers, at one control tick."""
+        w, p = self.world, self.params
+        xy = w.poses[:, :2]
+        step = np.hypot(*(xy - self.last_xy).T)
+        for j in range(w.n):
+            if not self.pending_place[j]:
+                self.cars[j]["distance_m"] += float(step[j])
+        self.last_xy[:] = xy
+        for j in range(w.n):
+            if self.pending_place[j]:
+                continue
+            if w.off_road[j]:
+                if math.isnan(self.off_since[j]):
+                    self.off_since[j] = t
+                elif t - self.off_since[j] >= p.off_road_handover_s:
+                    self._hand_over(j, t, "off_road")
+                    continue
+            else:
+                self.off_since[j] = np.nan
+            if np.hypot(*(xy[j] - self.anchor[j])) >= p.stuck_min_progress_m:
+                self.anchor[j], self.anchor_t[j] = xy[j], t
+            elif t - self.anchor_t[j] >= p.stuck_timeout_s:
+                self._hand_over(j, t, "stuck")
+
+
+def _car_entry(name, status) -> dict:
+    return {"name": name, "mode": status["mode"], "unsafe": status["unsafe"], "profile": status["profile"],
+            "parameters": dict(zip(status["param_names"], status["param_values"])), "handovers": [],
+            "road_departures": 0, "collisions": 0, "distance_m": 0.0, "pose_messages": 0}
+
+
+def _simulate_city(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
+    """One city-traffic run: the batch city (every intersection computer's light or reservations,
+    no warnings: the detectors are what the data is for), every car on an endless seeded mission,
+    each failing car on a :func:`failure_injection.schedule.draw_schedule` schedule with its
+    parameters drawn at ``params.severity`` (or its profile's own range)."""
+    from failure_injection.profiles import draw_parameters, load_profile
+    from failure_injection.schedule import draw_schedule
+    from minicity_autonomy.planner import load_planner_params
+    from minicity_learning.bagio import BagWriter
+    from minicity_experiments.batch_city import BatchCity
+    from minicity_sim.mocap import MocapParams
+
+    n = len(spec.profiles)
+    city = _load_map(params.map_name)
+    ss = np.random.SeedSequence([int(spec.seed), int(spec.index)])
+    s_city, s_spawn, s_schedule, s_draw = ss.spawn(4)
+    names = [f"car{j + 1}" for j in range(n)]
+    spawns = city.spawn_poses(n, np.random.default_rng(s_spawn))
+    bc = BatchCity([(nm, "nominal") for nm in names], detector=None, seed=int(s_city.generate_state(1)[0]),
+                   warnings=False, scenario=spawns, city_map=city, intersection_id=next(iter(city.intersections)),
+                   world_dt_s=params.world_dt_s, control_period_s=params.control_period_s,
+                   planner_params=load_planner_params(route_mode="mission", mission_kind="endless"))
+    world, fleet = bc.world, bc.fleet
+    schedule_params = params.schedule_params()
+    rng_schedule, rng_draw = np.random.default_rng(s_schedule), np.random.default_rng(s_draw)
+    severity = params.severity or None
+    schedules, drawn = [], []
+    for prof_name in spec.profiles:
+        prof = load_profile(prof_name)
+        schedules.append(draw_schedule(prof_name, prof.unsafe, spec.duration_s, schedule_params, rng_schedule))
+        # a car's nominal and failing parameters are drawn once: a failure that stops and the
+        # nominal driving around it are the same car's
+        drawn.append({"nominal": draw_parameters(load_profile("nominal"), rng_draw),
+                      prof_name: draw_parameters(prof, rng_draw, severity=severity) if prof.unsafe
+                      else draw_parameters(prof, rng_draw)})
+    mocap_params = MocapParams.from_yaml()
+    epoch = float(params.epoch_s)
+    pose_topics = [mocap_params.topic(c) for c in names]
+    cmd_topics = [params.command_topic.format(car=c) for c in names]
+    status_topics = [params.status_topic.format(car=c) for c in names]
+    cars = []
+    per_tick = max(int(round(params.control_period_s / params.world_dt_s)), 1)
+    compression = None if params.compression == "none" else params.compression
+    next_phase = [0] * n
+
+    with BagWriter(bag_path, compression=compression) as bag:
+        def switch_due(t):
+            for j, phases in enumerate(schedules):
+                while next_phase[j] < len(phases) and phases[next_phase[j]].start_s <= t + 1e-9:
+                    ph = phases[next_phase[j]]
+                    drv = fleet.drivers[j]
+                    drv.set_profile(ph.profile, parameters=drawn[j][ph.profile])
+                    st = drv.status()
+                    bag.write_failure_status(status_topics[j], epoch + t, names[j], st["mode"], st["unsafe"],
+                                             st["profile"], st["param_names"], st["param_values"])
+                    if next_phase[j] == 0:
+                        cars.append(_car_entry(names[j], st))
+                    cars[j].setdefault("phases", []).append(
+                        {"t": round(t, 3), "profile": st["profile"], "mode": st["mode"], "unsafe": st["unsafe"],
+                         "severity": dict(zip(st["param_names"], st["param_values"])).get("severity")})
+                    next_phase[j] += 1
+
+        switch_due(0.0)
+        for j, prof_name in enumerate(spec.profiles):   # a car is listed under the mode it is scheduled to fail in
+            prof = load_profile(prof_name)
+            cars[j].update(mode=prof.mode, unsafe=prof.unsafe, profile=prof.name,
+                           parameters={k: float(v) for k, v in drawn[j][prof_name].items()})
+        handovers = _Handovers(params, world, city, cars)
+        n_steps = int(round(spec.duration_s / world.dt))
+        for _ in range(n_steps):
+            t = world.t
+            tick = world.steps % per_tick == 0
+            if tick:
+                switch_due(t)
+                handovers.place_due(t, fleet.drivers)
+            bc.hidden[:] = ~handovers.visible(t + world.dt)
+            events = bc.step()
+            if tick:
+                for j in range(n):
+                    out = fleet.outputs[j]
+                    bag.write_ackermann(cmd_topics[j], epoch + t, float(out.steering_angle), float(out.speed))
+                handovers.check(t)
+            for sample in bc.last_mocap:
+                _write_poses(bag, pose_topics, epoch, sample, world.t, mocap_params.frame_id, cars)
+            _write_events(bag, params, epoch, events, cars, names)
+            if handovers.ended:
+                break
+    entry = _run_entry(world, cars, handovers.ended, int(bc.lanes.frames) if bc.lanes is not None else 0)
+    entry["destinations_reached"] = [len(d.planner.mission.reached) if d.planner.mission is not None else 0
+                                     for d in fleet.drivers]
+    return entry
+
+
+def _write_poses(bag, topics, epoch, sample, delivered_t, frame_id, cars):
+    """A delivered mocap frame's visible poses: header stamp the capture, record time the delivery."""
+    for j in np.flatnonzero(sample.visible):
+        x, y, yaw = sample.poses[j]
+        bag.write_pose(topics[j], epoch + sample.stamp, x, y, yaw, frame_id, recv_t=epoch + delivered_t)
+        cars[j]["pose_messages"] += 1
+
+
+def _write_events(bag, params, epoch, events, cars, names):
+    for ev in events:
+        for j in ev.cars:
+            cars[j]["collisions" if ev.kind == "collision" else "road_departures"] += 1
+        if params.write_collisions:
+            _write_collision(bag, params.collision_topic, epoch + ev.t, ev, names)
+
+
+def _run_entry(world, cars, ended, lane_frames) -> dict:
     duration = world.t
     for c in cars:
         c["distance_m"] = round(c["distance_m"], 3)
         c["mean_speed_mps"] = round(c["distance_m"] / duration, 4) if duration > 0 else 0.0
-    return {"duration_s": round(duration, 6), "ended_early": ended[0], "cars": cars,
-            "events": [{"t": round(e.t, 3), "kind": e.kind, "cars": [names[k] for k in e.cars],
+    return {"duration_s": round(duration, 6), "ended_early": ended, "cars": cars,
+            "events": [{"t": round(e.t, 3), "kind": e.kind, "cars": [world.names[k] for k in e.cars],
                         "x": round(e.x, 3), "y": round(e.y, 3)} for e in world.events],
-            "lane_frames": int(lanes.frames)}
+            "lane_frames": lane_frames}
 
 
 def _write_collision(bag, topic, t, ev, names):
@@ -370,6 +536,7 @@ def generate(out_dir, hours: float = 3.0, modes=None, n_cars: int = 1, seed: int
     params = params or GenerateParams.from_yaml()
     modes = list(modes) if modes else list(MODES)
     workers = check_run_arguments(seed, workers)
+    _load_map(params.map_name)      # a bad map fails here, before any worker starts
     specs = plan_runs(hours, modes, n_cars, seed, params.run_minutes, camera)
     out = prepare_output_dir(out_dir)
     wall0 = time.perf_counter()

@@ -40,6 +40,8 @@ class DatasetParams:
     rate_hz: float = 2.0
     stride: int = 1
     max_gap_s: float = 0.5
+    bridge_gap_s: float = 1.0
+    max_plausible_speed_mps: float = 3.0
     pose_topic: str = "/vrpn_client_node/{car}/pose"
     label_topic: str = "/{car}/failure_status"
     time_source: str = "header"
@@ -58,8 +60,16 @@ class DatasetParams:
             bad("stride", "must be a positive integer")
         if not self.rate_hz > 0:
             bad("rate_hz", "must be > 0 Hz")
-        if not self.max_gap_s > 0:
+        for name in ("max_gap_s", "bridge_gap_s", "max_plausible_speed_mps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+                bad(name, "must be a number")
+        if not (math.isfinite(self.max_gap_s) and self.max_gap_s > 0):
             bad("max_gap_s", "must be > 0 s")
+        if not (math.isfinite(self.bridge_gap_s) and self.bridge_gap_s >= self.max_gap_s):
+            bad("bridge_gap_s", f"must be a finite number of s >= max_gap_s ({self.max_gap_s})")
+        if not self.max_plausible_speed_mps > 0:
+            bad("max_plausible_speed_mps", "must be > 0 m/s (.inf: no gate)")
         if "{car}" not in self.pose_topic:
             bad("pose_topic", "must contain the {car} placeholder")
         if "{car}" not in self.label_topic:
@@ -177,9 +187,12 @@ def make_windows(bag, digest, car, stream, timeline, params: DatasetParams, near
     L = int(params.L)
     xs, modes, ends = [], [], []
     hours = 0.0
-    segments = resample(stream.t, stream.poses, params.rate_hz, params.max_gap_s) if len(stream) else []
-    n_gaps = int((np.diff(stream.t) > params.max_gap_s).sum()) if len(stream) > 1 else 0
-    dropped["dropouts"] += n_gaps
+    gate = Counter()
+    segments = (resample(stream.t, stream.poses, params.rate_hz, params.max_gap_s, params.bridge_gap_s,
+                         params.max_plausible_speed_mps, counts=gate) if len(stream) else [])
+    dropped["poses_implausible_jump"] += gate["implausible_jump"]
+    dropped["dropouts"] += gate["bridged"] + gate["gaps"]        # every step > max_gap_s
+    dropped["dropouts_bridged"] += gate["bridged"]
     for t2, p2 in segments:
         hours += (t2[-1] - t2[0]) / 3600.0
         if len(t2) < L:
