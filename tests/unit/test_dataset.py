@@ -157,6 +157,14 @@ def test_split_runs_never_splits_a_run_and_depends_on_seed():
     assert [[r.id for r in c[s]] for s in SPLITS] != [[r.id for r in a[s]] for s in SPLITS]
 
 
+def test_split_runs_with_a_whole_split_puts_every_run_there():
+    """A test-only data set (the benchmark's, generated with another seed): every run is test."""
+    runs = [Run(f"f{i}", f"{i:064d}", "car1", np.zeros((5, 20, 3), np.float32),
+                np.full(5, i % 5, np.uint8), np.zeros(5), 0.1, id=i) for i in range(12)]
+    out = split_runs(runs, {"train": 0.0, "val": 0.0, "test": 1.0}, seed=0)
+    assert sorted(r.id for r in out["test"]) == list(range(12)) and out["train"] == out["val"] == []
+
+
 def test_cache_reused_until_params_or_inputs_change(tmp_path):
     bag = write_bag(tmp_path / "a.bag", {"car1": "manual"})
     out = tmp_path / "ds"

@@ -19,6 +19,8 @@ SUBCOMMANDS = {
     "dataset": ("minicity_learning.cli_dataset", "bags -> resampled pose windows with labels and splits"),
     "train": ("minicity_learning.cli_train", "train a FailureNet model or an MLP baseline"),
     "evaluate": ("minicity_learning.cli_evaluate", "the paper's accuracy table on a dataset's test split"),
+    "benchmark-eval": ("minicity_experiments.cli_benchmark_eval",
+                       "detection benchmark: per-class accuracy with run-bootstrap CIs, AUC, delay, false flags"),
     "deploy-eval": ("minicity_experiments.cli_deploy_eval", "closed-loop SIL deployment table"),
     "safety-eval": ("minicity_experiments.cli_safety_eval", "collisions with warnings off vs on"),
     "calibrate": ("minicity_experiments.cli_calibrate", "a real car's steering/speed calibration from mocap bags, camera intrinsics"),

@@ -1,4 +1,4 @@
-"""``minicity evaluate``: the paper's accuracy table on a dataset's test split (+ json, markdown, plots)."""
+"""``minicity evaluate``: the paper's accuracy table on a dataset's test (or ``--split``) split (+ json, markdown, plots)."""
 from __future__ import annotations
 
 import sys
@@ -17,6 +17,8 @@ def add_arguments(parser):
     parser.add_argument("--json", default=None, help="write {\"methods\": {...}} here")
     parser.add_argument("--markdown", default=None, help="write the markdown table here")
     parser.add_argument("--plots", default=None, help="directory for ROC / confusion / per-class PNGs")
+    parser.add_argument("--split", choices=("train", "val", "test"), default="test",
+                        help="the split to score (default test; val to choose a method without the test data)")
     parser.add_argument("--save-baselines", default=None,
                         help="directory to write the baselines fitted on the val split (<kind>.json)")
 
@@ -28,11 +30,11 @@ def run(args) -> int:
 
     try:
         results, notes, (X, y, mode) = evaluation.evaluate(args.data, args.models or None, args.config,
-                                                           args.models_dir)
+                                                           args.models_dir, split=args.split)
     except (FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"minicity evaluate: {exc}", file=sys.stderr)
         return 1
-    table = evaluation.markdown_table(results, notes, f"FailureNet accuracy [%] on the test split of {recorded_path(args.data)}")
+    table = evaluation.markdown_table(results, notes, f"FailureNet accuracy [%] on the {args.split} split of {recorded_path(args.data)}")
     print(table)
     if args.json:
         print(f"wrote {evaluation.write_json(results, args.json)}")

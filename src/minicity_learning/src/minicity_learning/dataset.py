@@ -222,13 +222,18 @@ def make_windows(bag, digest, car, stream, timeline, params: DatasetParams, near
 
 
 def split_runs(runs: list, fractions: dict, seed: int) -> dict:
-    """{split: [Run]}: runs (never windows) assigned per stratum (dominant mode), seeded.
+    """{split: [Run]}: runs (never windows) assigned per stratum (dominant mode), seeded; with a
+    fraction of 1 every run goes to that split.
 
     A stratum with n >= 3 runs gives val and test at least one run each (when their fraction is
     > 0); n == 2 gives one to train and one to test; a single run goes to train.
     """
     rng = np.random.default_rng(seed)
     out = {s: [] for s in SPLITS}
+    whole = [s for s in SPLITS if fractions[s] == 1.0]
+    if whole:                    # e.g. a test-only data set: every run in that split
+        out[whole[0]] = sorted(runs, key=lambda r: (r.sha256, r.vehicle))
+        return out
     strata: dict = {}
     for run in sorted(runs, key=lambda r: (r.sha256, r.vehicle)):
         strata.setdefault(run.dominant_mode, []).append(run)

@@ -49,11 +49,12 @@ def accuracy_by_class(pred, y, mode) -> dict:
     return out
 
 
-def resolve_detectors(specs, dataset_dir, config_path=None, models_dir=None):
+def resolve_detectors(specs, dataset_dir, config_path=None, models_dir=None, map_name=None):
     """Detectors for ``specs`` (files, shipped names, or baseline kinds) -> (detectors, notes).
 
     ``specs=None`` means every shipped model and every baseline. A baseline kind without a
-    fitted file is fitted on the dataset's val split (noted in ``notes``).
+    fitted file is fitted on the dataset's val split (noted in ``notes``). ``map_name``: the map
+    a lane-frame network computes its features on (None: the checkpoint's; see ``load_detector``).
     """
     manifest = load_manifest(dataset_dir)
     L, rate_hz = int(manifest["L"]), float(manifest["rate_hz"])
@@ -68,7 +69,7 @@ def resolve_detectors(specs, dataset_dir, config_path=None, models_dir=None):
     for spec in specs_list:
         if spec in BASELINE_KINDS and not Path(spec).is_file():
             try:
-                detectors.append(load_detector(spec, L, rate_hz, models_dir))
+                detectors.append(load_detector(spec, L, rate_hz, models_dir, map_name))
                 continue
             except FileNotFoundError:
                 pass
@@ -84,7 +85,7 @@ def resolve_detectors(specs, dataset_dir, config_path=None, models_dir=None):
                          f"val accuracy {100 * params['val_accuracy']:.2f}%)")
             detectors.append(baseline)
         else:
-            detectors.append(load_detector(spec, L, rate_hz, models_dir))
+            detectors.append(load_detector(spec, L, rate_hz, models_dir, map_name))
     seen = {}
     for det in detectors:  # make names unique (two checkpoints of one kind)
         if det.name in seen:
@@ -202,8 +203,12 @@ def write_plots(results, y, mode, out_dir) -> list[Path]:
 
 
 def evaluate(dataset_dir, specs=None, config_path=None, models_dir=None, split: str = "test"):
-    """Load detectors, score them on ``split`` -> (results list, notes, (X, y, mode))."""
-    detectors, notes = resolve_detectors(specs, dataset_dir, config_path, models_dir)
+    """Load detectors, score them on ``split`` -> (results list, notes, (X, y, mode)).
+
+    Lane-frame networks compute their features on the dataset's map (its manifest's
+    ``params.map_name``), whatever map they were trained on."""
+    map_name = (load_manifest(dataset_dir).get("params") or {}).get("map_name")
+    detectors, notes = resolve_detectors(specs, dataset_dir, config_path, models_dir, map_name=map_name)
     if not detectors:
         raise ValueError("no models to evaluate")
     X, y, mode = load_split(dataset_dir, split)

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# The detection benchmark of issue 16 from scratch: city traffic (the batch city's lights,
+# reservations and missions) with failures that start mid-run, graded severities and motion-capture
+# artefacts -> every network trained and every baseline fitted -> the benchmark table and plots.
+#   scripts/benchmark.sh [OUT_DIR]          (default data/benchmark; `make detection-benchmark`)
+# Sizes (environment): TRAIN_HOURS (car-hours, default 6), TEST_HOURS (2), CARS (per run, 8),
+# RUN_MINUTES (5), SEED (16; the test data use SEED + 1), EPOCHS (default train.yaml's),
+# RESTARTS (1), BOOTSTRAP (1000). Training data: severities 0.3-1.0, the five paper modes; test
+# data: severities 0.05-1.0 (below the training range too) and the unseen steering_bias variant.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+OUT="${1:-$ROOT/data/benchmark}"
+TRAIN_HOURS="${TRAIN_HOURS:-6}"
+TEST_HOURS="${TEST_HOURS:-2}"
+CARS="${CARS:-8}"
+RUN_MINUTES="${RUN_MINUTES:-5}"
+SEED="${SEED:-16}"
+EPOCHS="${EPOCHS:-}"
+RESTARTS="${RESTARTS:-1}"
+BOOTSTRAP="${BOOTSTRAP:-1000}"
+TRAIN_SEVERITY="0.3 1.0"
+TEST_SEVERITY="0.05 1.0"
+# half of the cars nominal: city traffic is mostly nominal driving, and nominal is one class of five
+TRAIN_MODES="nominal,nominal,nominal,nominal,periodic,lane_shift,speeding,manual"
+TEST_MODES="nominal,nominal,nominal,periodic,lane_shift,speeding,manual,steering_bias"
+CFG="$ROOT/src/minicity_experiments/config/benchmark"
+mkdir -p "$OUT"
+start=$(date +%s)
+step() { echo "benchmark: $1 ($(( $(date +%s) - start )) s)"; }
+
+step "generate the training data"
+# shellcheck disable=SC2086
+minicity generate --scenario city_traffic --map city --cars "$CARS" --hours "$TRAIN_HOURS" \
+  --run-minutes "$RUN_MINUTES" --severity $TRAIN_SEVERITY --modes "$TRAIN_MODES" --seed "$SEED" \
+  --out "$OUT/train_bags" --no-progress
+step "generate the test data"
+# shellcheck disable=SC2086
+minicity generate --scenario city_traffic --map city --cars "$CARS" --hours "$TEST_HOURS" \
+  --run-minutes "$RUN_MINUTES" --severity $TEST_SEVERITY --modes "$TEST_MODES" --seed "$(( SEED + 1 ))" \
+  --out "$OUT/test_bags" --no-progress
+step "datasets"
+minicity dataset "$OUT"/train_bags/*.bag --out "$OUT/trainval" --config "$CFG/dataset_trainval.yaml" --force
+minicity dataset "$OUT"/test_bags/*.bag --out "$OUT/test" --config "$CFG/dataset_test.yaml" --force
+for model in lstm gru cfc mlp speed-mlp fft-mlp; do
+  step "train $model"
+  minicity train --model "$model" --data "$OUT/trainval" --out "$OUT/models" --restarts "$RESTARTS" \
+    --no-progress ${EPOCHS:+--epochs "$EPOCHS"}
+done
+step "fit the threshold baselines on the val split and compare every method there"
+minicity evaluate --data "$OUT/trainval" --split val --models "$OUT"/models/*.safetensors \
+  speed-threshold fft-threshold kalman --save-baselines "$OUT/models" \
+  --json "$OUT/val_table.json" --markdown "$OUT/val_table.md"
+step "the benchmark table on the test data"
+# shellcheck disable=SC2086
+minicity benchmark-eval --data "$OUT/test" --bags "$OUT/test_bags" --models "$OUT"/models/*.safetensors \
+  "$OUT"/models/{speed-threshold,fft-threshold,kalman}.json --train-severity $TRAIN_SEVERITY --bootstrap "$BOOTSTRAP" \
+  --json "$OUT/benchmark.json" --markdown "$OUT/benchmark.md" --plots "$OUT/plots"
+step "done; results in $OUT"
