@@ -47,8 +47,11 @@ for model in lstm gru cfc mlp speed-mlp fft-mlp; do
     --no-progress ${EPOCHS:+--epochs "$EPOCHS"}
 done
 step "fit the threshold baselines on the val split and compare every method there"
+# (--models-dir: a baseline kind resolves to its file there, or is fitted on the val split; never
+# to the shipped figure-eight thresholds)
+rm -f "$OUT"/models/{speed-threshold,fft-threshold,kalman}.json
 minicity evaluate --data "$OUT/trainval" --split val --models "$OUT"/models/*.safetensors \
-  speed-threshold fft-threshold kalman --save-baselines "$OUT/models" \
+  speed-threshold fft-threshold kalman --models-dir "$OUT/models" --save-baselines "$OUT/models" \
   --json "$OUT/val_table.json" --markdown "$OUT/val_table.md"
 step "the benchmark table on the test data"
 # shellcheck disable=SC2086

@@ -226,6 +226,12 @@ def test_benchmark_script_end_to_end(city_benchmark):
         assert m["delay"]["summary"]["failing_runs"] == 5 and m["false_flags"]["nominal_windows"] > 0
         floors = [e["floor_s"] for e in m["delay"]["per_run"] if e["windows"]]
         assert min(floors) >= 9.5 - 1e-6                       # no window spans the onset
+        online = m["delay_online"]
+        assert online["summary"]["failing_runs"] == 5
+        dataset_floor = {e["run"]: e["floor_s"] for e in m["delay"]["per_run"] if e["windows"]}
+        for e in online["per_run"]:       # the online windows include the dataset's: never a later floor
+            if e["run"] in dataset_floor:
+                assert 0.0 <= e["floor_s"] <= dataset_floor[e["run"]] + 1e-6
         assert len(m["detection_vs_severity"]["rate"]) == 5
     md = (d / "benchmark.md").read_text()
     assert "| FailureNet-GRU |" in md and "Unseen variant" in md
@@ -265,3 +271,59 @@ def test_benchmark_eval_names_a_missing_bag(city_benchmark, tmp_path):
     out = minicity("benchmark-eval", "--data", city_benchmark / "test", "--bags", tmp_path / "bags",
                    "--models", "gru", cwd=tmp_path)
     assert out.returncode == 1 and "missing 3 bag(s)" in out.stderr and "run_0000_" in out.stderr
+
+
+# ------------------------------------------------------------------ delay as the online detector sees it
+
+class _PastX:
+    """Flags a window once its newest pose is past x_flag (m): a detector with a known delay."""
+    name, n_params = "past-x", 0
+
+    def __init__(self, x_flag):
+        self.x_flag = x_flag
+
+    def predict_proba(self, X):
+        return (np.asarray(X)[:, -1, 0] > self.x_flag).astype(float)
+
+    score = predict_proba
+
+
+def _stream(duration=60.0, v=0.3, gap=None):
+    t = np.round(np.arange(0.0, duration, 0.01), 6)
+    if gap is not None:
+        t = t[(t < gap[0]) | (t >= gap[1])]
+    return t, np.column_stack([v * t, np.zeros_like(t), np.zeros_like(t)])
+
+
+MANIFEST = {"L": 20, "rate_hz": 2.0, "params": {"max_gap_s": 0.5, "bridge_gap_s": 1.0, "max_plausible_speed_mps": 3.0}}
+
+
+def test_onset_windows_span_the_onset_and_restart_after_a_long_gap():
+    from minicity_learning.benchmark import onset_windows
+
+    t, p = _stream()
+    X, e = onset_windows(t, p, 30.0, np.inf, MANIFEST)
+    assert e[0] == 30.0 and len(e) == 60 and np.all(np.diff(e) == 0.5)     # 30.0 .. 59.5 s
+    assert X[0, 0, 0] == pytest.approx(0.3 * 20.5)                          # its oldest pose is before the onset
+    t, p = _stream(gap=(40.0, 42.0))                                        # longer than bridge_gap_s
+    _, e = onset_windows(t, p, 30.0, 50.0, MANIFEST)
+    assert e.max() < 40.0 or e[e > 40.0].min() == pytest.approx(42.0 + 9.5)
+
+
+def test_onset_delays_count_from_the_onset_on_the_raw_stream():
+    from minicity_learning.benchmark import onset_delays, onset_windows
+
+    t, p = _stream()
+    labels = {}
+    for r, onset in enumerate((20.0, 30.0)):
+        lab = RunLabels(r, f"car{r}", "run.bag", profile="periodic", onset=onset)
+        lab.onset_X, lab.onset_t_end = onset_windows(t, p, onset, np.inf, MANIFEST)
+        labels[r] = lab
+    labels[2] = RunLabels(2, "car2", "run.bag")                               # nominal: no onset
+    d = onset_delays(_PastX(0.3 * 33.0), labels, 0.5)                         # flags from t = 33 s on
+    per = {e["run"]: e for e in d["per_run"]}
+    assert set(per) == {0, 1} and per[1]["floor_s"] == 0.0
+    assert per[0]["delay_s"] == pytest.approx(13.5) and per[1]["delay_s"] == pytest.approx(3.5)
+    assert d["summary"]["median_s"] == pytest.approx(8.5) and d["summary"]["misses"] == 0
+    never = onset_delays(_PastX(1e9), labels, 0.5)["summary"]
+    assert never["misses"] == 2 and never["median_s"] is None

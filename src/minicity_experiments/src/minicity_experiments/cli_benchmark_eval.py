@@ -96,7 +96,9 @@ def run(args) -> int:
         + " (also in their class column)",
         f"decision: predict_proba >= {report['threshold']:g} (a baseline's is score >= its fitted threshold); "
         "delay: first flagged window's t_end - onset; the dataset has no window spanning a label change or near "
-        "an intersection, so the earliest possible delay is (L - 1) / rate_hz",
+        "an intersection, so the earliest possible delay is (L - 1) / rate_hz; online delay: the same on every "
+        "window of the raw stream from the onset on, as the online detector sees them (spanning the onset, near "
+        "the boxes; its hold rules near a box and for standing cars not applied)",
         "false flags: nominal -> flagged transitions on nominal windows per hour of nominal windows "
         "(windows x stride / rate_hz)",
     ]

@@ -62,6 +62,11 @@ class RunLabels:
     onset: float | None = None       # s, first unsafe status (not before the first pose)
     failure_end: float = math.inf    # s, end of the first failing phase
     changes: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s, times the label changes
+    # the windows an online detector sees from the onset to the end of the failing phase, built from
+    # the raw stream as the dataset builds its own but keeping those that span the onset or lie
+    # near a box (the dataset drops both): X [M, L, 3], t_end [M] (s)
+    onset_X: np.ndarray | None = None
+    onset_t_end: np.ndarray | None = None
 
 
 @dataclass
@@ -163,6 +168,8 @@ def run_labels_from_bags(manifest: dict, split: str, bags_dir, notes: list | Non
                 lab.onset = max(float(tl.t[i]), float(stream.t[0]))
                 later_safe = np.flatnonzero(~tl.unsafe[i:])
                 lab.failure_end = float(tl.t[i + later_safe[0]]) if len(later_safe) else math.inf
+                lab.onset_X, lab.onset_t_end = onset_windows(stream.t, stream.poses, lab.onset, lab.failure_end,
+                                                             manifest)
                 car = cars.get((name, v))
                 sev = (car or {}).get("parameters", {}).get("severity")
                 lab.severity = None if sev is None else float(sev)
@@ -170,6 +177,52 @@ def run_labels_from_bags(manifest: dict, split: str, bags_dir, notes: list | Non
                     notes.append(f"{name} {v}: not in {GENERATE_MANIFEST}: severity unknown")
             out[lab.run] = lab
     return out
+
+
+def onset_windows(t, poses, onset: float, end: float, manifest: dict) -> tuple:
+    """(X [M, L, 3], t_end [M]) of the windows ending in [onset, end) of one raw pose stream, with
+    the dataset's resampling and gap rule (its manifest's L, rate_hz and params), none dropped."""
+    from intersection_manager.windows import resample, sliding_windows, window_end_indices
+
+    L, rate = int(manifest["L"]), float(manifest["rate_hz"])
+    p = manifest.get("params") or {}
+    xs, ends = [], []
+    for t2, p2 in resample(np.asarray(t, float), np.asarray(poses, float), rate, float(p.get("max_gap_s", 0.5)),
+                           p.get("bridge_gap_s"), p.get("max_plausible_speed_mps")):
+        if len(t2) < L:
+            continue
+        e = t2[window_end_indices(len(t2), L, 1)]
+        keep = (e >= onset) & (e < end)
+        if keep.any():
+            xs.append(sliding_windows(p2, L, 1)[keep])
+            ends.append(e[keep])
+    if not xs:
+        return np.empty((0, L, 3), np.float32), np.empty(0)
+    return np.concatenate(xs).astype(np.float32), np.concatenate(ends)
+
+
+def onset_delays(detector, runs: dict, threshold: float) -> dict:
+    """Detection delay as the online detector would have it: per failing run, the first of its
+    :func:`onset_windows` at the deployed decision, minus the onset (windows spanning the onset
+    count; the online hold rules near a box and for standing cars are not applied)."""
+    failing = [lab for _, lab in sorted(runs.items()) if lab.onset is not None and lab.onset_X is not None]
+    per_run = []
+    if failing:
+        X = np.concatenate([lab.onset_X for lab in failing])
+        flags = deployed_flags(detector, X, np.asarray(detector.score(X), np.float64), threshold) if len(X) else \
+            np.zeros(0, bool)
+        k = 0
+        for lab in failing:
+            n = len(lab.onset_t_end)
+            f, e = flags[k:k + n], lab.onset_t_end
+            k += n
+            entry = {"run": lab.run, "bag": lab.bag, "vehicle": lab.vehicle, "profile": lab.profile,
+                     "severity": lab.severity, "onset_s": round(lab.onset, 3), "windows": int(n)}
+            if n:
+                entry["floor_s"] = round(float(e.min() - lab.onset), 3)
+                entry["delay_s"] = round(float(e[f].min() - lab.onset), 3) if f.any() else None
+            per_run.append(entry)
+    return {"summary": summarize_delays(per_run), "per_run": per_run}
 
 
 def training_severity_ranges(profiles, train_severity=None) -> dict:
@@ -362,16 +415,22 @@ def markdown_table(methods: dict, title: str, notes=()) -> str:
     """One row per method: accuracies [CI], AUC [CI], delay, misses, false flags per nominal hour."""
     cols = COLUMNS
     head = ["Method", *(TITLES[c] for c in cols), "AUC", "Delay median / p90 [s]", "Misses",
-            "False flags / nominal h"]
+            "Online delay median / p90 [s]", "Online misses", "False flags / nominal h"]
     lines = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for name, m in methods.items():
-        d = m["delay"]["summary"]
-        delay = ("n/a" if d["median_s"] is None else f"{d['median_s']:.1f} / {d['p90_s']:.1f}")
-        misses = (f"{d['misses']} / {d['runs_with_failing_windows']}" if d["runs_with_failing_windows"] else "n/a")
+        delays = []
+        for key in ("delay", "delay_online"):
+            d = (m.get(key) or {}).get("summary")
+            if d is None:
+                delays += ["n/a", "n/a"]
+                continue
+            delays.append("n/a" if d["median_s"] is None else f"{d['median_s']:.1f} / {d['p90_s']:.1f}")
+            delays.append(f"{d['misses']} / {d['runs_with_failing_windows']}" if d["runs_with_failing_windows"]
+                          else "n/a")
         ff = m["false_flags"]
         ff_s = "n/a" if ff["per_nominal_hour"] is None else _fmt_ci(
             {"value": ff["per_nominal_hour"], "ci95": ff["ci95"]}, 2)
-        row = [name, *(_fmt_ci(m["accuracy"][c]) for c in cols), _fmt_ci(m["auc"], 3), delay, misses, ff_s]
+        row = [name, *(_fmt_ci(m["accuracy"][c]) for c in cols), _fmt_ci(m["auc"], 3), *delays, ff_s]
         lines.append("| " + " | ".join(row) + " |")
     if notes:
         lines += [""] + [f"- {n}" for n in notes]
@@ -462,6 +521,7 @@ def run_benchmark(dataset_dir, bags_dir, specs=None, *, split="test", models_dir
         flags = deployed_flags(det, a["X"], scores, threshold)
         m = score_method(flags, scores, a["y"], a["mode"], a["run"], a["t_end"], runs, cfg, W, masks)
         is_net = det.score == det.predict_proba
+        m["delay_online"] = onset_delays(det, runs, threshold)
         m["decision"] = (f"probability >= {threshold:g}" if is_net
                          else f"score >= fitted threshold {float(det.threshold):.6g}")
         m["params"] = int(det.n_params)
