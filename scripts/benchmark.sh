@@ -3,15 +3,15 @@
 # reservations and missions) with failures that start mid-run, graded severities and motion-capture
 # artefacts -> every network trained and every baseline fitted -> the benchmark table and plots.
 #   scripts/benchmark.sh [OUT_DIR]          (default data/benchmark; `make detection-benchmark`)
-# Sizes (environment): TRAIN_HOURS (car-hours, default 6), TEST_HOURS (2), CARS (per run, 8),
+# Sizes (environment): TRAIN_HOURS (car-hours, default 12), TEST_HOURS (6), CARS (per run, 8),
 # RUN_MINUTES (5), SEED (16; the test data use SEED + 1), EPOCHS (default train.yaml's),
 # RESTARTS (1), BOOTSTRAP (1000). Training data: severities 0.3-1.0, the five paper modes; test
 # data: severities 0.05-1.0 (below the training range too) and the unseen steering_bias variant.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 OUT="${1:-$ROOT/data/benchmark}"
-TRAIN_HOURS="${TRAIN_HOURS:-6}"
-TEST_HOURS="${TEST_HOURS:-2}"
+TRAIN_HOURS="${TRAIN_HOURS:-12}"
+TEST_HOURS="${TEST_HOURS:-6}"
 CARS="${CARS:-8}"
 RUN_MINUTES="${RUN_MINUTES:-5}"
 SEED="${SEED:-16}"
