@@ -109,13 +109,10 @@ def run(args) -> int:
                                      f"({args.split}); accuracy [%] [95 % CI]", notes)
     print(table)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
-        print(f"wrote {args.json}")
+        text = json.dumps(report, indent=1) + "\n"
+        print(f"wrote {evaluation.write_text(text, args.json)}")
     if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(table)
-        print(f"wrote {args.markdown}")
+        print(f"wrote {evaluation.write_text(table, args.markdown)}")
     if args.plots:
         print(f"wrote {benchmark.plot_detection_vs_severity(report['methods'], Path(args.plots) / 'detection_vs_severity.png')}")
         for p in evaluation.write_plots(results, arrays["y"], arrays["mode"], args.plots):

@@ -39,9 +39,7 @@ def run(args) -> int:
     if args.json:
         print(f"wrote {evaluation.write_json(results, args.json)}")
     if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(table)
-        print(f"wrote {args.markdown}")
+        print(f"wrote {evaluation.write_text(table, args.markdown)}")
     if args.plots:
         for p in evaluation.write_plots(results, y, mode, args.plots):
             print(f"wrote {p}")

@@ -217,8 +217,13 @@ def evaluate(dataset_dir, specs=None, config_path=None, models_dir=None, split: 
     return evaluate_detectors(detectors, X, y, mode), notes, (X, y, mode)
 
 
-def write_json(results, path) -> Path:
+def write_text(text: str, path) -> Path:
+    """``text`` into ``path``, its directory made first; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(results_json(results), indent=2) + "\n")
+    path.write_text(text)
     return path
+
+
+def write_json(results, path) -> Path:
+    return write_text(json.dumps(results_json(results), indent=2) + "\n", path)
