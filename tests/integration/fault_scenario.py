@@ -32,6 +32,8 @@ from types import SimpleNamespace
 FAULT_AT_S = 12.0
 END_S = 70.0     # a respawned detector starts (5-20 s under a loaded CI), warms up (10 s of windows) and judges
                  # the standing cars (10 s); one CI run beside a live session had it not ready by 50 s
+# The scenario ends early once the nominal car has crossed (its station only grows, so it cannot be
+# in the box again) and the intersection was seen back after the fault: nothing left to judge.
 THREAT_M = 3.0
 FRONT_M = 0.35     # rear axle to front bumper
 LENGTH_M = 0.5
@@ -103,6 +105,7 @@ def run(session, args):
     timeline, events = [], []
     t0 = rospy.get_time()
     fault_done = False
+    back_after_fault = False
     period = 0.02
     k = 0
     while True:
@@ -159,6 +162,10 @@ def run(session, args):
                          "permission": permission, "stop": bool(stop)})
         for line in client.take_log():
             events.append({"t": round(rel, 2), "log": line})
+        back_after_fault = back_after_fault or (fault_done and rel > FAULT_AT_S + 2.0 and state == "ok")
+        if back_after_fault and dist < -(2.2 + LENGTH_M) and rel > FAULT_AT_S + 6.0:
+            events.append({"t": round(rel, 2), "end": "crossed after the intersection came back"})
+            break
         k += 1
         time.sleep(max(0.0, t0 + k * period - rospy.get_time()))
     registered = None

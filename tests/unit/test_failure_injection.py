@@ -273,3 +273,27 @@ def test_status_gate_applies_only_its_own_failure_manager():
     assert not gate.accepts(SimpleNamespace(mode="manual"))          # no connection header: unknown publisher
     off = StatusGate("/car1/autonomy", "/car1/failure_manager", False, warnings.append)
     assert not off.accepts(own) and "disabled" in warnings[-1]
+
+
+def test_status_gate_apply_configures_good_messages_and_keeps_the_old_on_bad_ones():
+    from types import SimpleNamespace
+
+    from failure_injection.injection import StatusGate
+
+    warnings, errors, applied = [], [], []
+    gate = StatusGate("/car1/noisy_driver", "/car1/failure_manager", True, warnings.append)
+    header = {"callerid": "/car1/failure_manager"}
+    good = SimpleNamespace(vehicle_id="car1", mode="periodic", profile="periodic", param_names=["steering_amplitude"],
+                           param_values=[0.2], _connection_header=header)
+    assert gate.apply(good, applied.append, errors.append)
+    assert applied[-1].mode == "periodic" and applied[-1].params == {"steering_amplitude": 0.2}
+    bad = SimpleNamespace(vehicle_id="car1", mode="periodic", profile="periodic", param_names=["a", "b"],
+                          param_values=[0.2], _connection_header=header)
+    assert not gate.apply(bad, applied.append, errors.append) and len(applied) == 1
+    assert "/car1/noisy_driver" in errors[-1] and "bad failure_status" in errors[-1]
+
+    def refuses(failure):
+        raise ValueError("unknown key 'x'")
+    assert not gate.apply(good, refuses, errors.append) and "unknown key 'x'" in errors[-1]
+    spoof = SimpleNamespace(**{**vars(good), "_connection_header": {"callerid": "/intruder"}})
+    assert not gate.apply(spoof, applied.append, errors.append) and len(applied) == 1 and "/intruder" in warnings[-1]

@@ -126,3 +126,16 @@ class StatusGate:
         if why:
             self.warn(f"{self.node}: ignored failure_status (mode {getattr(msg, 'mode', '?')!r}): {why}")
         return not why
+
+    def apply(self, msg, configure, error) -> bool:
+        """Hand an accepted message to ``configure(ActiveFailure)``; True when it was applied. A rejected
+        one is warned about and changes nothing; one that does not decode (ValueError, from the message
+        or ``configure``) is reported with ``error(text)``, which decides what the node falls back to."""
+        if not self.accepts(msg):
+            return False
+        try:
+            configure(ActiveFailure.from_status(msg))
+        except ValueError as exc:
+            error(f"{self.node}: bad failure_status: {exc}")
+            return False
+        return True
