@@ -4,7 +4,7 @@ ROOT := $(CURDIR)
 ENV := source $(ROOT)/env.sh
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-unit test-integration bench lint table2 ship-models detection-benchmark clean
+.PHONY: setup demo test test-unit test-integration bench lint table2 ship-models detection-benchmark ship-benchmark-models clean
 
 setup:  ## install ROS 1, the venv and build the catkin workspace (idempotent)
 	@bash scripts/setup.sh
@@ -38,11 +38,14 @@ bench: setup  ## run bench/bench_*.py and write bench/RESULTS.md (training on da
 table2: setup  ## regenerate data, train every network, write the validation table (data/table2/)
 	@$(ENV) && scripts/table2.sh data/table2
 
-ship-models: setup  ## as table2, then copy the models and the table into the repository
+ship-models: setup  ## as table2, then copy its figure-eight models (models/figure8/) and the table into the repository
 	@$(ENV) && SHIP=1 scripts/table2.sh data/table2
 
 detection-benchmark: setup  ## issue 16: city-traffic data, every network and baseline, the benchmark table (data/benchmark/)
 	@$(ENV) && scripts/benchmark.sh data/benchmark
+
+ship-benchmark-models: setup  ## as detection-benchmark, then ship its models (intersection_manager/models/) and tables (results/benchmark/)
+	@$(ENV) && SHIP=1 scripts/benchmark.sh data/benchmark
 
 clean:
 	rm -rf catkin_ws/build catkin_ws/devel .setup-stamp

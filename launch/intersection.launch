@@ -10,10 +10,10 @@
      Start one per intersection of the map. The two nodes do not take each other down (no required)
      and both respawn; each publishes its part of the heartbeat (signal_state, detector_status). -->
 <launch>
-  <arg name="model" default="gru" doc="shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, speed-threshold, fft-threshold, kalman)"/>
+  <arg name="model" default="" doc="shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, speed-threshold, fft-threshold, kalman); empty: failure_detector.yaml's model, the deployed one"/>
   <arg name="checkpoint" default="" doc="a checkpoint/baseline file instead of a shipped model"/>
-  <arg name="threshold" default="0.5" doc="detection threshold Z_bar"/>
-  <arg name="rate" default="2.0" doc="Hz, pose sampling rate of the windows (must match the model)"/>
+  <arg name="threshold" default="" doc="detection threshold Z_bar; empty: failure_detector.yaml's"/>
+  <arg name="rate" default="" doc="Hz, pose sampling rate of the windows (must match the model); empty: failure_detector.yaml's rate_hz"/>
   <arg name="intersection_id" doc="REQUIRED: intersection of the map this computer serves (its namespace /intersection/ID/), e.g. I1 on the city, I0 on the figure-eight"/>
   <arg name="map" default="city"/>
   <arg name="vehicles" doc="REQUIRED: yaml list of the session's vehicle ids, watched by the detector and allowed to reserve, e.g. [car1,car2]"/>
@@ -24,10 +24,10 @@
     <node pkg="intersection_manager" type="failure_detector" name="failure_detector" output="screen"
           respawn="true" respawn_delay="$(arg respawn_delay)">
       <rosparam command="load" file="$(find intersection_manager)/config/failure_detector.yaml"/>
-      <param name="model" value="$(arg model)" if="$(eval checkpoint == '')"/>
+      <param name="model" value="$(arg model)" if="$(eval checkpoint == '' and model != '')"/>
       <param name="model" value="$(arg checkpoint)" unless="$(eval checkpoint == '')"/>
-      <param name="threshold" value="$(arg threshold)"/>
-      <param name="rate_hz" value="$(arg rate)"/>
+      <param name="threshold" value="$(arg threshold)" unless="$(eval threshold == '')"/>
+      <param name="rate_hz" value="$(arg rate)" unless="$(eval rate == '')"/>
       <param name="intersection_id" value="$(arg intersection_id)"/>
       <param name="map_name" value="$(arg map)"/>
       <param name="watch_radius_m" value="$(arg watch_radius)"/>

@@ -5,9 +5,9 @@
 <launch>
   <arg name="cars" default="2" doc="number of cars, named car1..carN"/>
   <arg name="modes" default="" doc="comma list of N failure modes, car1 first (nominal, periodic, lane_shift, speeding, manual); empty: all nominal"/>
-  <arg name="model" default="gru"/>
+  <arg name="model" default="" doc="empty: failure_detector.yaml's model (the deployed one)"/>
   <arg name="checkpoint" default=""/>
-  <arg name="threshold" default="0.5"/>
+  <arg name="threshold" default="" doc="empty: failure_detector.yaml's"/>
   <arg name="map" default="city" doc="map name (minicity_common/config/maps/NAME.yaml) or a yaml path"/>
   <arg name="route_mode" default="mission" doc="the cars' route mode (car.launch): mission | scripted | random"/>
   <arg name="use_sim_time" default="false"/>

@@ -6,9 +6,9 @@
   <arg name="ids" doc="comma list of intersection ids, e.g. I1,I2,I3"/>
   <arg name="map" default="city"/>
   <arg name="vehicles" doc="yaml list of the session's vehicle ids, e.g. [car1,car2]"/>
-  <arg name="model" default="gru"/>
+  <arg name="model" default="" doc="empty: failure_detector.yaml's model (the deployed one)"/>
   <arg name="checkpoint" default=""/>
-  <arg name="threshold" default="0.5"/>
+  <arg name="threshold" default="" doc="empty: failure_detector.yaml's"/>
   <arg name="head" value="$(eval str(arg('ids')).split(',')[0].strip())"/>
   <arg name="tail" value="$(eval ','.join(str(arg('ids')).split(',')[1:]))"/>
 

@@ -3,21 +3,28 @@
 # reservations and missions) with failures that start mid-run, graded severities and motion-capture
 # artefacts -> every network trained and every baseline fitted -> the benchmark table and plots.
 #   scripts/benchmark.sh [OUT_DIR]          (default data/benchmark; `make detection-benchmark`)
-# Sizes (environment): TRAIN_HOURS (car-hours, default 12), TEST_HOURS (6), CARS (per run, 8),
-# RUN_MINUTES (5), SEED (16; the test data use SEED + 1), EPOCHS (default train.yaml's),
-# RESTARTS (1), BOOTSTRAP (1000). Training data: severities 0.3-1.0, the five paper modes; test
-# data: severities 0.05-1.0 (below the training range too) and the unseen steering_bias variant.
+# Sizes (environment): TRAIN_HOURS (car-hours, default 12), TEST_HOURS (12: 18 cars per failing
+# profile), CARS (per run, 8), RUN_MINUTES (5), SEED (16; the test data use SEED + 1), EPOCHS
+# (default train.yaml's), RESTARTS (1), BOOTSTRAP (1000), CLOSED_LOOP_MINUTES (5; 0 = off) of
+# CLOSED_LOOP_CARS (4) nominal cars in the batch city per method (false flags per nominal car-hour
+# in closed loop). Training data: severities 0.3-1.0, the five paper modes; test data: severities
+# 0.05-1.0 (below the training range too) and the unseen steering_bias variant.
+# With SHIP=1 the trained networks and fitted baselines are copied into src/intersection_manager/models/
+# (the shipped models; failure_detector.yaml deploys the val split's winner) and the tables and
+# plots into results/benchmark/.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 OUT="${1:-$ROOT/data/benchmark}"
 TRAIN_HOURS="${TRAIN_HOURS:-12}"
-TEST_HOURS="${TEST_HOURS:-6}"
+TEST_HOURS="${TEST_HOURS:-12}"
 CARS="${CARS:-8}"
 RUN_MINUTES="${RUN_MINUTES:-5}"
 SEED="${SEED:-16}"
 EPOCHS="${EPOCHS:-}"
 RESTARTS="${RESTARTS:-1}"
 BOOTSTRAP="${BOOTSTRAP:-1000}"
+CLOSED_LOOP_MINUTES="${CLOSED_LOOP_MINUTES:-5}"
+CLOSED_LOOP_CARS="${CLOSED_LOOP_CARS:-4}"
 TRAIN_SEVERITY="0.3 1.0"
 TEST_SEVERITY="0.05 1.0"
 # half of the cars nominal: city traffic is mostly nominal driving, and nominal is one class of five
@@ -57,5 +64,13 @@ step "the benchmark table on the test data"
 # shellcheck disable=SC2086
 minicity benchmark-eval --data "$OUT/test" --bags "$OUT/test_bags" --models "$OUT"/models/*.safetensors \
   "$OUT"/models/{speed-threshold,fft-threshold,kalman}.json --train-severity $TRAIN_SEVERITY --bootstrap "$BOOTSTRAP" \
+  --closed-loop-minutes "$CLOSED_LOOP_MINUTES" --closed-loop-cars "$CLOSED_LOOP_CARS" \
   --json "$OUT/benchmark.json" --markdown "$OUT/benchmark.md" --plots "$OUT/plots"
 step "done; results in $OUT"
+if [ "${SHIP:-0}" = 1 ]; then
+  mkdir -p "$ROOT/src/intersection_manager/models" "$ROOT/results/benchmark"
+  cp "$OUT"/models/*.safetensors "$OUT"/models/*.json "$OUT"/models/*.train.yaml "$ROOT/src/intersection_manager/models/"
+  cp "$OUT"/{benchmark,val_table}.{md,json} "$ROOT/results/benchmark/"
+  cp "$OUT"/plots/*.png "$ROOT/results/benchmark/" 2>/dev/null || true
+  echo "benchmark: shipped the models in src/intersection_manager/models/, the tables in results/benchmark/"
+fi

@@ -3,7 +3,8 @@
 # every network trained -> every method evaluated on the held-out test split.
 #   scripts/table2.sh [OUT_DIR]          (default data/table2; `make table2`)
 # With SHIP=1 the trained networks and fitted baselines are copied into
-# src/intersection_manager/models/ (the shipped defaults) and the table into results/.
+# src/intersection_manager/models/figure8/ (the figure-eight models, kept for the paper's tables;
+# the shipped defaults are the detection benchmark's, scripts/benchmark.sh) and the table into results/.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 OUT="${1:-$ROOT/data/table2}"
@@ -26,10 +27,10 @@ minicity evaluate --data "$OUT/dataset" --models "$OUT"/models/*.safetensors spe
   --save-baselines "$OUT/models" --json "$OUT/table2.json" --markdown "$OUT/table2.md" --plots "$OUT/plots"
 echo "table2: $(( $(date +%s) - start )) s; results in $OUT"
 if [ "${SHIP:-0}" = 1 ]; then
-  mkdir -p src/intersection_manager/models results
-  cp "$OUT"/models/*.safetensors "$OUT"/models/*.json src/intersection_manager/models/ 2>/dev/null || true
-  cp "$OUT"/models/*.train.yaml src/intersection_manager/models/
+  mkdir -p src/intersection_manager/models/figure8 results
+  cp "$OUT"/models/*.safetensors "$OUT"/models/*.json src/intersection_manager/models/figure8/ 2>/dev/null || true
+  cp "$OUT"/models/*.train.yaml src/intersection_manager/models/figure8/
   cp "$OUT/table2.md" "$OUT/table2.json" results/
   cp "$OUT"/plots/*.png results/ 2>/dev/null || true
-  echo "shipped models in src/intersection_manager/models/, table in results/"
+  echo "figure-eight models in src/intersection_manager/models/figure8/, table in results/"
 fi

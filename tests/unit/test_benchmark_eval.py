@@ -199,7 +199,7 @@ def city_benchmark(tmp_path_factory):
     one epoch) -> bags, datasets, every network and baseline, the benchmark table."""
     d = tmp_path_factory.mktemp("bench")
     env = dict(os.environ, TRAIN_HOURS="0.2", TEST_HOURS="0.15", CARS="3", RUN_MINUTES="1", EPOCHS="1",
-               RESTARTS="1", BOOTSTRAP="50")
+               RESTARTS="1", BOOTSTRAP="50", CLOSED_LOOP_MINUTES="0")   # closed loop: its own test below
     out = subprocess.run([str(ROOT / "scripts" / "benchmark.sh"), "out"], capture_output=True, text=True, cwd=d,
                          env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]

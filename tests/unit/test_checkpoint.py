@@ -152,8 +152,10 @@ def test_unknown_architecture_key_is_refused(tmp_path):
 def test_shipped_checkpoints_still_load():
     from intersection_manager.checkpoint import shipped_model_files
 
-    files = [p for p in shipped_model_files() if p.suffix == ".safetensors"]
-    assert files, "no shipped checkpoints found"
+    from intersection_manager.checkpoint import SHIPPED_MODELS_DIR
+
+    files = [p for d in (None, SHIPPED_MODELS_DIR / "figure8") for p in shipped_model_files(d) if p.suffix == ".safetensors"]
+    assert len(files) == 12, files     # six networks shipped, six figure-eight ones
     for p in files:
         det = load_detector(p)
         assert np.isfinite(det.predict_proba(X)).all()

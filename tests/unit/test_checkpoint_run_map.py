@@ -3,9 +3,11 @@ features are computed on that map's lanes (issue 15), the checkpoint's map name 
 import numpy as np
 import pytest
 
-from intersection_manager.checkpoint import load_detector
+from intersection_manager.checkpoint import SHIPPED_MODELS_DIR, load_detector
 from intersection_manager.preprocessing import to_lane_frame
 from minicity_common.map import load_map
+
+FIGURE_EIGHT_GRU = SHIPPED_MODELS_DIR / "figure8" / "gru.safetensors"     # trained on map minicity
 
 
 def _windows_along(city_map, lane_id, L=20, rate_hz=2.0, speed=0.3, offset_m=0.0):
@@ -18,9 +20,9 @@ def _windows_along(city_map, lane_id, L=20, rate_hz=2.0, speed=0.3, offset_m=0.0
 
 def test_lane_frame_network_uses_the_map_it_runs_on():
     city = load_map("city")
-    trained = load_detector("gru")
+    trained = load_detector(FIGURE_EIGHT_GRU)
     assert trained.preprocessor.anchor == "lane" and trained.preprocessor.map_name == "minicity"
-    on_city = load_detector("gru", map_name="city")
+    on_city = load_detector(FIGURE_EIGHT_GRU, map_name="city")
     assert on_city.preprocessor.map_name == "city" and on_city.trained_map_name == "minicity"
     assert trained.trained_map_name == "minicity"
 
@@ -46,3 +48,5 @@ def test_run_map_is_checked_and_baselines_need_none():
     assert load_detector("gru", map_name="minicity").preprocessor.map_name == "minicity"
     baseline = load_detector("speed-threshold", map_name="city")     # no map: loads unchanged
     assert baseline.name
+    shipped = load_detector("gru")                                   # the shipped one: trained on the city
+    assert shipped.trained_map_name == "city" and shipped.preprocessor.map_name == "city"

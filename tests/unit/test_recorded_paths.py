@@ -22,7 +22,7 @@ def machine_paths(text: str) -> list:
 
 def shipped_text_files():
     files = [p for p in (ROOT / "results").rglob("*") if p.suffix in (".json", ".md", ".yaml", ".csv", ".txt")]
-    files += [p for p in SHIPPED_MODELS_DIR.iterdir() if p.suffix in (".json", ".yaml")]
+    files += [p for p in SHIPPED_MODELS_DIR.rglob("*") if p.suffix in (".json", ".yaml")]   # figure8/ too
     files.append(ROOT / "bench" / "RESULTS.md")
     return sorted(files)
 
@@ -35,12 +35,14 @@ def test_results_and_model_files_record_no_absolute_path():
 
 
 def test_checkpoint_metadata_records_no_absolute_path():
-    checkpoints = sorted(SHIPPED_MODELS_DIR.glob("*.safetensors"))
+    checkpoints = sorted(SHIPPED_MODELS_DIR.rglob("*.safetensors"))
     assert checkpoints
     for path in checkpoints:
         meta = read_checkpoint_metadata(path)
         assert not machine_paths(json.dumps(meta)), path.name
-        assert meta["training"]["dataset"] == "data/table2/dataset"
+        # the shipped ones: make detection-benchmark's; figure8/: make table2's
+        expected = "data/table2/dataset" if path.parent.name == "figure8" else "data/benchmark/trainval"
+        assert meta["training"]["dataset"] == expected, path
 
 
 @pytest.mark.parametrize("text, found", [

@@ -2,9 +2,11 @@
 # Units: s, Hz, m (REP-103).
 
 # Detector: a shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, or a fitted baseline
-# such as speed-threshold) or a path to a .safetensors checkpoint / baseline .json. Default gru: the
-# FailureNet that is best in closed-loop deployment (100 %) and second in the validation table (README).
-model: gru
+# such as speed-threshold; looked up in intersection_manager/models/, the detection benchmark's
+# models) or a path to a .safetensors checkpoint / baseline .json. Default cfc: the method that wins
+# the detection benchmark's val split (README, "Detection benchmark with headroom"). Every launch
+# file and command that deploys a detector takes this value unless told otherwise.
+model: cfc
 # Detection threshold Z_bar on the model's probability; a vehicle with probability >= Z_bar is
 # flagged unsafe [-]. Default 0.5.
 threshold: 0.5

@@ -1,6 +1,5 @@
-# resolved training config of fft-mlp.safetensors (data sha256 3e58e2ff1542096eca6a331be4fda3198d9641efc8769c5413bbb440a62757e1)
+# resolved training config of fft-mlp.safetensors (data sha256 7c29e9dab946a0c610c3e2fb293d1c09fe217f906eb905f5745fe0da2244db5f)
 seed: 0
-restarts: 2
 epochs: 300
 batch_size: 128
 lr: 0.001
@@ -13,8 +12,9 @@ deterministic: true
 class_balance: true
 anchor: lane
 progress: false
+restarts: 1
+kind: fft-mlp
+dropout: 0.1
 hidden:
 - 64
 - 64
-dropout: 0.1
-kind: fft-mlp

@@ -47,7 +47,8 @@ def add_arguments(parser):
                         help="skip camera rendering and lane detection (the planner uses the HD map only)")
     parser.add_argument("--intersection", default=None, metavar="MODEL",
                         help="the intersection computers' detector (reservations, warnings); on a map with lights "
-                             "they always run, with gru unless this is given; on the figure-eight only with this")
+                             "they always run, with the deployed model (failure_detector.yaml's) unless this is given; "
+                             "on the figure-eight only with this")
     parser.add_argument("--out", default=None, help="directory for the bag and results (default: a temp dir)")
     parser.add_argument("--json", default=None, help="write the results as json here")
     parser.add_argument("--batch", action="store_true",
@@ -149,7 +150,9 @@ def run_live_city(args) -> int:
 
     _check_outputs(args)
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
-    model = args.intersection or "gru"
+    from intersection_manager.intersection_step import load_detector_params
+
+    model = args.intersection or load_detector_params().model
     config = CityEvalConfig(map_name=args.map, cars=args.cars, minutes=args.minutes, seed=args.seed, modes=modes,
                             detector=model, deadlock_s=args.deadlock_s, stuck_s=args.stuck_s, live=True,
                             rtf=1.0 if args.rtf is None else args.rtf, camera=not args.no_camera,

@@ -437,8 +437,9 @@ def add_arguments(parser):
     parser.add_argument("--runs", type=int, default=20, help="paired sessions per mode (default 20)")
     parser.add_argument("--modes", nargs="+", default=None,
                         help="failure modes of car B (default: every failure mode)")
-    parser.add_argument("--detector", default="gru",
-                        help="shipped model name or checkpoint/baseline path (default: the shipped lstm)")
+    parser.add_argument("--detector", default=None,
+                        help="shipped model name or checkpoint/baseline path (default: the deployed one, "
+                             "failure_detector.yaml's model)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every session (default 0)")
     parser.add_argument("--duration", type=float, default=None,
                         help=f"time limit of one session, sim s (default {DEFAULT_DURATION_S:g} on the figure-eight, "
@@ -457,8 +458,11 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
+    from intersection_manager.intersection_step import load_detector_params
+
     try:
-        report = safety_eval(args.runs, args.modes, args.detector, args.seed, args.workers, args.duration,
+        detector = args.detector or load_detector_params().model
+        report = safety_eval(args.runs, args.modes, detector, args.seed, args.workers, args.duration,
                              args.near_miss_m, progress=not args.no_progress, map_name=args.map,
                              cars=args.cars if args.cars is not None
                              else (2 if args.map == FIGURE_EIGHT_MAP else CITY_DEFAULT_CARS))
