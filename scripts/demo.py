@@ -55,16 +55,19 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--failure", default=os.environ.get("DEMO_FAILURE", "periodic"), help="car2's failure mode")
     parser.add_argument("--seconds", type=float, default=float(os.environ.get("DEMO_SECONDS", 120)))
-    parser.add_argument("--model", default=os.environ.get("DEMO_MODEL", "gru"))
+    parser.add_argument("--model", default=os.environ.get("DEMO_MODEL"),
+                        help="detector (default: the deployed one, failure_detector.yaml's model)")
     parser.add_argument("--map", default=os.environ.get("DEMO_MAP", "city"), help="map name or yaml path (figure-eight: minicity)")
     parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
     args = parser.parse_args()
     from intersection_manager.checkpoint import load_detector
+    from intersection_manager.intersection_step import load_detector_params
     from minicity_experiments.deploy_eval import deployment_accuracy, plot_timeline, score_session
     from minicity_common.map import load_map
     from minicity_sim.plotting import plot_map
     from minicity_learning.bagio import read_bag
 
+    args.model = args.model or load_detector_params().model
     try:
         detector = load_detector(args.model)
         city = load_map(args.map)

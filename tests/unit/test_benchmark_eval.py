@@ -248,6 +248,7 @@ def test_benchmark_script_end_to_end(city_benchmark):
     (["--bags", "nowhere"], "--bags"),
     (["--data", "nowhere"], "nowhere"),
     (["--models", "no-such-model"], "no-such-model"),
+    (["--compare", "no-such-report.json"], "--compare"),
 ])
 def test_benchmark_eval_refuses_bad_arguments_before_work(city_benchmark, extra, match):
     args = {"--data": "test", "--bags": "test_bags"}
@@ -327,3 +328,30 @@ def test_onset_delays_count_from_the_onset_on_the_raw_stream():
     assert d["summary"]["median_s"] == pytest.approx(8.5) and d["summary"]["misses"] == 0
     never = onset_delays(_PastX(1e9), labels, 0.5)["summary"]
     assert never["misses"] == 2 and never["median_s"] is None
+
+
+def test_compare_reports_tells_inside_outside_and_overlap():
+    from minicity_learning.benchmark import COLUMNS, compare_reports, comparison_text
+
+    def method(acc_all, ci_all, ff=(5.0, [2.0, 9.0])):
+        acc = {c: {"value": 90.0, "ci95": [85.0, 95.0]} for c in COLUMNS}
+        acc["all"] = {"value": acc_all, "ci95": ci_all}
+        acc["unseen"] = {"value": None, "ci95": None}           # a column with no windows
+        return {"accuracy": acc, "auc": {"value": 0.95, "ci95": [0.9, 0.99]},
+                "false_flags": {"per_nominal_hour": ff[0], "ci95": ff[1]}}
+
+    reference = {"methods": {"GRU": method(96.0, [94.0, 98.0]), "MLP": method(96.0, [94.0, 98.0])}}
+    fresh = {"methods": {"GRU": method(93.0, [91.0, 95.0]),          # outside, intervals overlap
+                         "MLP": method(97.0, [96.0, 98.0], ff=(20.0, [15.0, 25.0])),   # flags: no overlap
+                         "LSTM": method(96.0, [94.0, 98.0])}}          # not in the reference
+    c = compare_reports(fresh, reference)
+    per_method = len(COLUMNS) - 1 + 2                                   # columns with values, AUC, flags
+    assert c["figures"] == 2 * per_method and c["overall"] == 2 and c["overall_inside"] == 1
+    out = {(r["method"], r["figure"]): r for r in c["outside"]}
+    assert set(out) == {("GRU", "accuracy.all"), ("MLP", "false_flags_per_nominal_hour")}
+    assert out["GRU", "accuracy.all"]["overlap"] and not out["MLP", "false_flags_per_nominal_hour"]["overlap"]
+    assert c["inside"] == c["figures"] - 2 and c["overlap"] == c["figures"] - 1
+    assert any("LSTM" in s for s in c["skipped"]) and any("unseen" in s for s in c["skipped"])
+    text = comparison_text(c, "results/benchmark/benchmark.json")
+    assert text[0].startswith(f"against results/benchmark/benchmark.json: {c['inside']} of {c['figures']}")
+    assert sum("outside:" in t for t in text) == 2 and any("(no overlap)" in t for t in text)

@@ -41,6 +41,9 @@ def add_arguments(parser):
     parser.add_argument("--closed-loop-minutes", type=float, default=0.0,
                         help="also run each method online in a nominal batch city for this long (0: off)")
     parser.add_argument("--closed-loop-cars", type=int, default=4, help="nominal cars of the closed-loop city")
+    parser.add_argument("--compare", default=None, metavar="REPORT.json",
+                        help="another run's --json report (e.g. results/benchmark/benchmark.json): say which "
+                             "figures fall inside its 95 %% intervals")
 
 
 def _check_outputs(args):
@@ -54,6 +57,14 @@ def _check_outputs(args):
         raise ValueError(f"--closed-loop-minutes: must be >= 0 (0: off), got {args.closed_loop_minutes}")
     if args.closed_loop_minutes > 0 and args.closed_loop_cars < 1:
         raise ValueError(f"--closed-loop-cars: must be >= 1, got {args.closed_loop_cars}")
+    if args.compare:
+        try:
+            reference = json.loads(Path(args.compare).read_text())
+            reference["methods"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"--compare {args.compare}: not a benchmark-eval --json report ({exc})") from None
+        return reference
+    return None
 
 
 def run(args) -> int:
@@ -61,7 +72,7 @@ def run(args) -> int:
     from minicity_learning.recorded_paths import recorded_path
 
     try:
-        _check_outputs(args)
+        reference = _check_outputs(args)
         threshold = args.threshold
         if threshold is None:
             from intersection_manager.intersection_step import load_detector_params
@@ -105,6 +116,10 @@ def run(args) -> int:
     if any("closed_loop" in m for m in report["methods"].values()):
         notes.append("closed loop (nominal batch city, warnings on): " + ", ".join(
             f"{n} {m['closed_loop']['per_car_hour']:.2f}/car-h" for n, m in report["methods"].items()))
+    if reference is not None:
+        report["comparison"] = benchmark.compare_reports(report, reference)
+        report["comparison"]["reference"] = recorded_path(args.compare)
+        notes += benchmark.comparison_text(report["comparison"], recorded_path(args.compare))
     table = benchmark.markdown_table(report["methods"], f"Detection benchmark on {recorded_path(args.data)} "
                                      f"({args.split}); accuracy [%] [95 % CI]", notes)
     print(table)

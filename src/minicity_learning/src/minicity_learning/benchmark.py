@@ -401,6 +401,60 @@ def score_method(flags, scores, y, mode, run, t_end, runs: dict, cfg: BenchmarkC
     return out
 
 
+def compare_reports(report: dict, reference: dict) -> dict:
+    """Every figure of ``report`` with a 95 % CI (accuracy per column, AUC, false flags per nominal
+    hour) against the same method's figure in ``reference`` (another seed's report): is the value
+    inside the reference's interval, and do the two intervals overlap? Methods or figures missing
+    from either side are listed under ``skipped``.
+
+    For two independent test sets of the same size and a calibrated interval, a value falls outside
+    the other's 95 % interval about 17 % of the time (the difference of two estimates has sqrt(2)
+    times the spread of one); overlapping intervals are the weaker, seed-symmetric check."""
+    rows, skipped = [], []
+
+    def figures(m):
+        out = {f"accuracy.{c}": m["accuracy"].get(c) for c in COLUMNS}
+        out["auc"] = m.get("auc")
+        ff = m.get("false_flags") or {}
+        out["false_flags_per_nominal_hour"] = {"value": ff.get("per_nominal_hour"), "ci95": ff.get("ci95")}
+        return out
+
+    for name, m in report["methods"].items():
+        ref = reference["methods"].get(name)
+        if ref is None:
+            skipped.append(f"{name}: not in the reference")
+            continue
+        ours, theirs = figures(m), figures(ref)
+        for key, entry in ours.items():
+            other = theirs.get(key)
+            if not entry or entry.get("value") is None or not other or other.get("value") is None \
+                    or other.get("ci95") is None or entry.get("ci95") is None:
+                skipped.append(f"{name} {key}: no value or interval on one side")
+                continue
+            lo, hi = other["ci95"]
+            v, (vlo, vhi) = float(entry["value"]), entry["ci95"]
+            rows.append({"method": name, "figure": key, "value": v, "ci95": [vlo, vhi], "reference": other["value"],
+                         "reference_ci95": [lo, hi], "inside": bool(lo <= v <= hi),
+                         "overlap": bool(vlo <= hi and lo <= vhi)})
+    overall = [r for r in rows if r["figure"] == "accuracy.all"]
+    return {"figures": len(rows), "inside": sum(r["inside"] for r in rows), "overlap": sum(r["overlap"] for r in rows),
+            "overall_inside": sum(r["inside"] for r in overall), "overall": len(overall),
+            "outside": [r for r in rows if not r["inside"]], "rows": rows, "skipped": skipped}
+
+
+def comparison_text(comparison: dict, reference_name: str) -> list:
+    """Markdown lines summarising :func:`compare_reports`."""
+    c = comparison
+    lines = [f"against {reference_name}: {c['inside']} of {c['figures']} figures inside the reference's 95 % "
+             f"interval ({c['overall_inside']} of {c['overall']} overall accuracies), {c['overlap']} of "
+             f"{c['figures']} intervals overlap it"]
+    for r in c["outside"]:
+        lines.append(f"outside: {r['method']} {r['figure']} {r['value']:.4g} [{r['ci95'][0]:.4g}, {r['ci95'][1]:.4g}] "
+                     f"vs {r['reference']:.4g} [{r['reference_ci95'][0]:.4g}, {r['reference_ci95'][1]:.4g}]"
+                     + ("" if r["overlap"] else " (no overlap)"))
+    return lines
+
+
 # ------------------------------------------------------------------ output
 
 def _fmt_ci(entry, digits=1):
