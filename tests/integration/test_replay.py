@@ -21,7 +21,7 @@ from minicity_experiments.ros_session import TopicProbe, run_sil_session
 pytestmark = [pytest.mark.ros, pytest.mark.xdist_group("live_sil")]
 
 CARS = [("car1", "nominal"), ("car2", "speeding")]
-MODEL, L, RATE_HZ, MAX_GAP_S = "lstm", 20, 2.0, 0.5     # the failure_detector defaults (failure_detector.yaml)
+MODEL, L, RATE_HZ, MAX_GAP_S = "lstm", 20, 2.0, 0.5     # L, rate and gap: the failure_detector defaults (failure_detector.yaml)
 SESSION_S = 40.0          # sim seconds recorded
 PROB_TOL = 1e-4           # FailureEstimate.probability is float32 (~6e-8 at 0.5); batching is not bit-exact
 MIN_COVERAGE = 0.9        # share of offline windows the replay must reproduce
@@ -65,7 +65,8 @@ def recorded_session(tmp_path_factory):
 
 def test_rosbag_play_matches_offline_evaluation(recorded_session, ros, rospy_node, ros_procs):
     bag = recorded_session
-    offline = offline_estimates(bag, load_detector(MODEL, expected_L=L, expected_rate_hz=RATE_HZ))
+    # the lane-frame features on the map the node runs on (the recorded figure-eight), as the node computes them
+    offline = offline_estimates(bag, load_detector(MODEL, expected_L=L, expected_rate_hz=RATE_HZ, map_name="minicity"))
     n_expected = 2 * (SESSION_S * RATE_HZ - (L - 1))
     assert len(offline) > 0.8 * n_expected, f"only {len(offline)} offline windows in {bag}"
 
