@@ -57,14 +57,18 @@ def _check_outputs(args):
         raise ValueError(f"--closed-loop-minutes: must be >= 0 (0: off), got {args.closed_loop_minutes}")
     if args.closed_loop_minutes > 0 and args.closed_loop_cars < 1:
         raise ValueError(f"--closed-loop-cars: must be >= 1, got {args.closed_loop_cars}")
-    if args.compare:
-        try:
-            reference = json.loads(Path(args.compare).read_text())
-            reference["methods"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"--compare {args.compare}: not a benchmark-eval --json report ({exc})") from None
-        return reference
-    return None
+
+
+def _load_reference(path):
+    """The --compare report, checked before any work (None without --compare)."""
+    if not path:
+        return None
+    try:
+        reference = json.loads(Path(path).read_text())
+        reference["methods"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--compare {path}: not a benchmark-eval --json report ({exc})") from None
+    return reference
 
 
 def run(args) -> int:
@@ -72,7 +76,8 @@ def run(args) -> int:
     from minicity_learning.recorded_paths import recorded_path
 
     try:
-        reference = _check_outputs(args)
+        _check_outputs(args)
+        reference = _load_reference(args.compare)
         threshold = args.threshold
         if threshold is None:
             from intersection_manager.intersection_step import load_detector_params
