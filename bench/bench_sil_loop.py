@@ -229,8 +229,8 @@ def keeps_real_time(s, camera_rate=15.0) -> bool:
             and rates["pose"] >= 0.95 * truth_rate)
 
 
-# the live evaluation's configuration (README "Live SIL city"): what 6 cars need on a 2-core machine
-REDUCED = {"camera_rate": "10", "mocap_rate": "50", "sim_cpu_priority": "-10"}
+# the live evaluation's configuration (README "Live SIL city"): the cameras at 10 Hz
+REDUCED = {"camera_rate": "10", "sim_cpu_priority": "-10"}
 
 
 def _rows(name, r, s):
@@ -253,7 +253,7 @@ def _rows(name, r, s):
 def bench():
     rows = []
     for label, args, counts in (("", {"sim_cpu_priority": "-10"}, (2, 3, 4, 6)),
-                                (", camera 10 Hz, mocap 50 Hz", REDUCED, (4, 6))):
+                                (", camera 10 Hz", REDUCED, (4, 6, 8))):
         kept, ok = 0, True
         camera_rate = float(args.get("camera_rate", 15.0))
         for cars in counts:

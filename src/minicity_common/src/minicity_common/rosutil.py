@@ -103,6 +103,20 @@ def exit_on_master_restart(private_params_dict: dict, period_s: float = 1.0, bef
     threading.Thread(target=watch, name="master-watch", daemon=True).start()
 
 
+def single_threaded_numerics_before_import() -> None:
+    """Make OpenMP and MKL (torch's kernels) run on one thread in every thread of this process.
+    Call it before torch is imported: libgomp reads ``OMP_NUM_THREADS`` once, when it loads, and
+    ``torch.set_num_threads`` (see :func:`one_numeric_thread`) binds only the calling thread, so a
+    node's inference thread would otherwise run MKL's sgemm on a two-thread OpenMP team whose
+    second thread spins at the barrier while the loaded machine's other processes hold the cores
+    (measured side by side, bench/bench_detector_node.py: the failure_detector with 6 cars at
+    100 Hz, 15.0 % of a core -> 10.5 %). A value the operator set in the environment is kept."""
+    if "torch" in __import__("sys").modules:
+        raise RuntimeError("single_threaded_numerics_before_import() must run before torch is imported")
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 def one_numeric_thread() -> None:
     """Run OpenCV's and torch's kernels (when loaded) on the calling thread only. A node handles
     small images and batches many times a second beside a dozen other nodes on the same cores:
