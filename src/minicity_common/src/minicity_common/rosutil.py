@@ -4,6 +4,7 @@ The only module of the libraries that imports rospy; nodes use it so the librari
 """
 import math
 import os
+import sys
 import warnings
 
 import rospy
@@ -111,7 +112,7 @@ def single_threaded_numerics_before_import() -> None:
     second thread spins at the barrier while the loaded machine's other processes hold the cores
     (measured side by side, bench/bench_detector_node.py: the failure_detector with 6 cars at
     100 Hz, 15.0 % of a core -> 10.5 %). A value the operator set in the environment is kept."""
-    if "torch" in __import__("sys").modules:
+    if "torch" in sys.modules:
         raise RuntimeError("single_threaded_numerics_before_import() must run before torch is imported")
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -122,7 +123,6 @@ def one_numeric_thread() -> None:
     small images and batches many times a second beside a dozen other nodes on the same cores:
     thread pools there cost more CPU than they save (measured: lane detection on a 320x240 frame
     2.5 ms of CPU per frame on one thread, 3.3 ms with OpenCV's default pool)."""
-    import sys
     if "cv2" in sys.modules:
         sys.modules["cv2"].setNumThreads(1)
     if "torch" in sys.modules:
