@@ -75,7 +75,7 @@ def bench():
                                           name="detector_default")}
         env = dict(session.env, OMP_NUM_THREADS="", MKL_NUM_THREADS="")
         procs["before"] = session.popen(detector + ["__name:=failure_detector", "__ns:=/intersection/I2"],
-                                           name="detector_omp", env=env)
+                                        name="detector_before", env=env)
         time.sleep(WARMUP_S)   # torch import, model load and trace, and 10 s to fill the windows
         for name, proc in procs.items():
             if proc.poll() is not None:
