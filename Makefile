@@ -18,9 +18,8 @@ demo: setup  ## the main job in SIL: city, cars, intersection manager, live stat
 # this 2-core machine's CPU and fall behind real time.
 XDIST := -n 2
 
-test: setup lint  ## the whole suite: unit tests (no ROS), then integration tests (real ROS master)
-	@$(ENV) && python -m pytest -q -p no:cacheprovider $(XDIST) tests/unit $(PYTEST_ARGS) \
-	  && python -m pytest -q -p no:cacheprovider $(XDIST) tests/integration $(PYTEST_ARGS)
+test: setup lint  ## the whole suite: integration tests (real ROS masters) with the unit tests (no ROS) beside them at idle CPU priority
+	@$(ENV) && bash scripts/run_tests.sh $(XDIST) $(PYTEST_ARGS)
 
 test-unit: setup
 	@$(ENV) && python -m pytest -q -p no:cacheprovider tests/unit $(PYTEST_ARGS)

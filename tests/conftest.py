@@ -75,8 +75,7 @@ def ros_procs(ros):
             return p
 
     yield Starter()
-    for p in reversed(started):
-        ros.stop(p)
+    ros.stop(*started)
     ros.run(["rosparam", "delete", "/use_sim_time"])
 
 

@@ -51,24 +51,30 @@ def _start_time(pid: int):
         return None
 
 
-def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
-    """SIGINT the process group (roslaunch shuts its nodes down cleanly), then SIGTERM, SIGKILL;
-    then SIGKILL whatever the process had started and is still running (a roslaunch killed while
-    its nodes took long to stop leaves them orphaned otherwise)."""
-    if proc.poll() is not None:
-        return
-    tree = _process_tree(proc.pid)
+def _stop(procs, timeout: float = 10.0) -> None:
+    """Stop processes (one Popen or several) at once: SIGINT each process group (roslaunch shuts its
+    nodes down cleanly), then SIGTERM, SIGKILL whatever is left; then SIGKILL whatever they had
+    started and is still running (a roslaunch killed while its nodes took long to stop leaves them
+    orphaned otherwise). Together, because roslaunch stops its nodes one after another and a rospy
+    node takes about 0.7 s to exit: launches stopped in turn add up to seconds per session."""
+    live = [p for p in ([procs] if isinstance(procs, subprocess.Popen) else procs) if p.poll() is None]
+    trees = [_process_tree(p.pid) for p in live]
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
+        for p in live:
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        for p in live:
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        live = [p for p in live if p.poll() is None]
+        if not live:
             break
-        try:
-            proc.wait(wait)
-            break
-        except subprocess.TimeoutExpired:
-            continue
-    for pid, started in tree:
+    for pid, started in (entry for tree in trees for entry in tree):
         if started is not None and _start_time(pid) == started:   # the same process, not a reused pid
             try:
                 os.kill(pid, signal.SIGKILL)
@@ -171,11 +177,12 @@ class RosSession:
             parts.append(f"--- {p.args}\n" + Path(p.log_path).read_text(errors="replace")[-n:])
         return "\n".join(parts)
 
-    def stop(self, proc: subprocess.Popen) -> None:
-        """Stop a process this session started (SIGINT first, like Ctrl-C) and forget it."""
-        _stop(proc)
-        if proc in self.procs:
-            self.procs.remove(proc)
+    def stop(self, *procs: subprocess.Popen) -> None:
+        """Stop processes this session started, all at once (SIGINT first, like Ctrl-C), and forget them."""
+        _stop(procs)
+        for proc in procs:
+            if proc in self.procs:
+                self.procs.remove(proc)
 
     def node_pid(self, launch_proc: subprocess.Popen, node_name: str) -> int:
         """PID of the process of node ``node_name`` (its ``__name:=``) that a roslaunch started."""
@@ -207,8 +214,9 @@ class RosSession:
             self.procs.remove(proc)
 
     def close(self) -> None:
-        for p in reversed(self.procs):
-            _stop(p)
+        """Stop everything this session started, the master last (a node shutting down unregisters)."""
+        _stop([p for p in self.procs if p is not self.master])
+        _stop(self.master)
         self.procs.clear()
         shutil.rmtree(self.tmp, ignore_errors=True)
 

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# make test: the integration tests (real ROS masters, sessions at x1) in the foreground and, beside
+# them, the unit tests (no ROS) at idle CPU priority; then the unit tests' output; fails if either failed.
+#
+# Why beside: the integration phase is wall-bound (its sessions run at x1 on fixed lengths) and
+# leaves about a third of this 2-core machine idle; the unit phase is CPU-bound. At idle priority
+# the unit tests only take CPU no session wants: a lockstep session does not slow down and a real-time
+# test does not miss a deadline because of them. With autogroup scheduling (Linux's default on a
+# desktop and here) a nice value ranks a process only within its session, so the unit tests get a
+# session of their own whose autogroup is set to nice 19, and the idle scheduling policy on top.
+#
+# Usage: scripts/run_tests.sh [pytest args for both phases, e.g. -n 2 -k name]
+# MINICITY_TESTS_IN_SERIES=1: unit tests first, then the integration tests (as before; for a
+# machine where the idle priority cannot be set, or to time the phases apart).
+set -uo pipefail
+cd "$(dirname "$0")/.."
+
+pytest_cmd=(python -m pytest -q -p no:cacheprovider "$@")
+
+if [ -e /proc/self/autogroup ] && ! [ -w /proc/self/autogroup ]; then
+    echo "scripts/run_tests.sh: /proc/self/autogroup is not writable, so the unit tests cannot be put below" \
+         "the ROS nodes' sessions; running the two phases in series" >&2
+    MINICITY_TESTS_IN_SERIES=1
+fi
+if [ "${MINICITY_TESTS_IN_SERIES:-0}" = 1 ]; then
+    "${pytest_cmd[@]}" tests/unit && "${pytest_cmd[@]}" tests/integration
+    exit
+fi
+
+unit_log="$(mktemp -t minicity-unit-tests.XXXXXX.log)"
+idle=()
+if command -v chrt >/dev/null; then idle=(chrt --idle 0); fi
+# setsid: a session (and so an autogroup) of its own; not a process group leader here, so setsid
+# execs in place and $! is the unit tests' session leader.
+setsid bash -c 'if [ -e /proc/self/autogroup ]; then echo 19 > /proc/self/autogroup || exit 97; fi; exec "$@"' \
+    unit-tests "${idle[@]}" nice -n 19 "${pytest_cmd[@]}" tests/unit >"$unit_log" 2>&1 &
+unit_pid=$!
+trap 'kill -TERM -- "-$unit_pid" 2>/dev/null' EXIT
+echo "unit tests: running beside the integration tests at idle CPU priority (log: $unit_log)"
+
+echo "integration tests:"
+"${pytest_cmd[@]}" tests/integration
+integration_rc=$?
+
+if kill -0 "$unit_pid" 2>/dev/null; then echo "integration tests done; waiting for the unit tests"; fi
+wait "$unit_pid"
+unit_rc=$?
+trap - EXIT
+echo "unit tests:"
+cat "$unit_log"
+rm -f "$unit_log"
+if [ "$integration_rc" -ne 0 ] || [ "$unit_rc" -ne 0 ]; then
+    echo "make test: FAILED (unit tests exit $unit_rc, integration tests exit $integration_rc)" >&2
+    exit 1
+fi
