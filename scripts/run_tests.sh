@@ -33,7 +33,8 @@ if command -v chrt >/dev/null; then idle=(chrt --idle 0); fi
 # setsid: a session (and so an autogroup) of its own; not a process group leader here, so setsid
 # execs in place and $! is the unit tests' session leader.
 setsid bash -c 'if [ -e /proc/self/autogroup ]; then echo 19 > /proc/self/autogroup || exit 97; fi; exec "$@"' \
-    unit-tests "${idle[@]}" nice -n 19 "${pytest_cmd[@]}" tests/unit >"$unit_log" 2>&1 &
+    unit-tests env MINICITY_UNIT_TESTS_AT_IDLE=1 "${idle[@]}" nice -n 19 "${pytest_cmd[@]}" tests/unit \
+    >"$unit_log" 2>&1 &
 unit_pid=$!
 trap 'kill -TERM -- "-$unit_pid" 2>/dev/null' EXIT
 echo "unit tests: running beside the integration tests at idle CPU priority (log: $unit_log)"
