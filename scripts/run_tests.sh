@@ -27,13 +27,17 @@ if [ "${MINICITY_TESTS_IN_SERIES:-0}" = 1 ]; then
     exit
 fi
 
+# At idle priority a test can wait minutes for CPU while a session wants both cores: its hang
+# guards (pytest-timeout's 300 s per test, subprocess timeouts: tests/unit/hang_guard.py) are scaled.
+timeout_scale=5
 unit_log="$(mktemp -t minicity-unit-tests.XXXXXX.log)"
 idle=()
 if command -v chrt >/dev/null; then idle=(chrt --idle 0); fi
 # setsid: a session (and so an autogroup) of its own; not a process group leader here, so setsid
 # execs in place and $! is the unit tests' session leader.
 setsid bash -c 'if [ -e /proc/self/autogroup ]; then echo 19 > /proc/self/autogroup || exit 97; fi; exec "$@"' \
-    unit-tests env MINICITY_UNIT_TESTS_AT_IDLE=1 "${idle[@]}" nice -n 19 "${pytest_cmd[@]}" tests/unit \
+    unit-tests env MINICITY_UNIT_TESTS_AT_IDLE=1 MINICITY_TEST_TIMEOUT_SCALE="$timeout_scale" \
+    "${idle[@]}" nice -n 19 "${pytest_cmd[@]}" --timeout="$((300 * timeout_scale))" tests/unit \
     >"$unit_log" 2>&1 &
 unit_pid=$!
 trap 'kill -TERM -- "-$unit_pid" 2>/dev/null' EXIT

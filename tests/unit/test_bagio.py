@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hang_guard import hang_guard
 from rosbags.rosbag1 import Reader, Writer
 
 from minicity_learning.bagio import (
@@ -194,7 +195,7 @@ def test_rosbag_info_accepts_written_bag(tmp_path):
         pytest.skip("rosbag command not installed")
     path = tmp_path / "demo.bag"
     _write_demo(path, "lz4")
-    out = subprocess.run(["rosbag", "info", str(path)], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(["rosbag", "info", str(path)], capture_output=True, text=True, timeout=hang_guard(60))
     assert out.returncode == 0, out.stderr
     assert "minicity_msgs/FailureStatus" in out.stdout and "500 msgs" in out.stdout
 

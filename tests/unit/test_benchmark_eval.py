@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hang_guard import hang_guard
 
 from failure_injection.modes import MODES
 from minicity_experiments.benchmark_city import closed_loop_false_flags, flag_episodes
@@ -187,7 +188,8 @@ def test_closed_loop_counts_the_flags_of_an_always_unsafe_detector():
 # ------------------------------------------------------------------ the command
 
 def minicity(*argv, cwd=None, timeout=300):
-    return subprocess.run(["minicity", *map(str, argv)], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    return subprocess.run(["minicity", *map(str, argv)], capture_output=True, text=True, cwd=cwd,
+                          timeout=hang_guard(timeout))
 
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -201,7 +203,7 @@ def city_benchmark(tmp_path_factory):
     env = dict(os.environ, TRAIN_HOURS="0.2", TEST_HOURS="0.15", CARS="3", RUN_MINUTES="1", EPOCHS="1",
                RESTARTS="1", BOOTSTRAP="50", CLOSED_LOOP_MINUTES="0")   # closed loop: its own test below
     out = subprocess.run([str(ROOT / "scripts" / "benchmark.sh"), "out"], capture_output=True, text=True, cwd=d,
-                         env=env, timeout=600)
+                         env=env, timeout=hang_guard(600))
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     return d / "out"
 

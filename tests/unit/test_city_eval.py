@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from hang_guard import hang_guard
 
 from minicity_experiments.city_eval import CityEvalConfig, build_city, drive, markdown
 
@@ -61,7 +62,7 @@ def test_a_car_running_a_red_light_is_counted_and_a_nominal_one_stops():
 ])
 def test_bad_arguments_are_refused_before_working(argv, named, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "minicity_experiments.cli", "drive-eval", "--batch",
-                           "--map", "city", *argv], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+                           "--map", "city", *argv], cwd=tmp_path, capture_output=True, text=True, timeout=hang_guard(60))
     assert proc.returncode != 0
     assert named in proc.stderr and "Traceback" not in proc.stderr
     assert not re.search(r"^wall +\d+ s", proc.stderr, re.M)        # no progress line: nothing ran

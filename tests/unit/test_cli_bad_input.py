@@ -11,13 +11,15 @@ import zlib
 import cv2
 import numpy as np
 import pytest
+from hang_guard import hang_guard
 from rosbags.rosbag1 import Reader
 
 from minicity_learning.bagio import BagWriter
 
 
 def minicity(*argv, cwd=None, timeout=300):
-    return subprocess.run(["minicity", *map(str, argv)], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    return subprocess.run(["minicity", *map(str, argv)], capture_output=True, text=True, cwd=cwd,
+                          timeout=hang_guard(timeout))
 
 
 @pytest.fixture
@@ -160,7 +162,7 @@ def test_generate_refuses_an_unwritable_out_before_simulating(tmp_path):
         ro.mkdir(mode=0o500)
         out = _generate(tmp_path, "--out", ro)
         assert out.returncode == 2 and "not a writable directory" in out.stderr
-    assert time.monotonic() - start < 60
+    assert time.monotonic() - start < hang_guard(60)      # refused, not simulated first
 
 
 # ------------------------------------------------------------------ detect-lanes

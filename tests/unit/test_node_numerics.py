@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hang_guard import hang_guard
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,7 +37,7 @@ print(os.environ.get("OMP_NUM_THREADS"), os.environ.get("MKL_NUM_THREADS"), team
 
 def _probe(mode):
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    out = subprocess.run([sys.executable, "-c", PROBE, mode], env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", PROBE, mode], env=env, capture_output=True, text=True, timeout=hang_guard(120))
     assert out.returncode == 0, out.stderr
     omp, mkl, team = out.stdout.split()
     return omp, mkl, int(team)
@@ -50,7 +51,7 @@ def test_inference_thread_runs_one_openmp_thread():
 
 def test_refuses_once_torch_is_loaded():
     code = ("import torch; from minicity_common.rosutil import single_threaded_numerics_before_import as f; f()")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=hang_guard(120))
     assert out.returncode != 0 and "before torch is imported" in out.stderr
 
 

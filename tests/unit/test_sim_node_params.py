@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hang_guard import hang_guard
 import yaml
 
 from minicity_common.params import ParameterError, load_params_yaml, params_from_dict
@@ -141,7 +142,7 @@ def test_raise_cpu_priority_sets_the_session_autogroup_and_the_process():
     code = ("import os; from minicity_common.rosutil import raise_cpu_priority; r = raise_cpu_priority(-5); "
             "print(repr(r)); print(os.getpriority(os.PRIO_PROCESS, 0)); "
             "print(open('/proc/self/autogroup').read().strip() if os.path.exists('/proc/self/autogroup') else 'none')")
-    out = subprocess.run(["setsid", sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(["setsid", sys.executable, "-c", code], capture_output=True, text=True, timeout=hang_guard(60))
     assert out.returncode == 0, out.stderr
     why, nice, autogroup = out.stdout.strip().splitlines()[-3:]
     if os.geteuid() == 0:
