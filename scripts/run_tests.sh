@@ -4,8 +4,8 @@
 #
 # Why beside: the integration phase is wall-bound (its sessions run at x1 on fixed lengths) and
 # leaves about a third of this 2-core machine idle; the unit phase is CPU-bound. At idle priority
-# the unit tests only take CPU no session wants: a lockstep session does not slow down and a real-time
-# test does not miss a deadline because of them. With autogroup scheduling (Linux's default on a
+# the unit tests only take CPU time no session wants. (They still cost something: on this VM a busy
+# vCPU slows the other by up to about a quarter, see README.) With autogroup scheduling (Linux's default on a
 # desktop and here) a nice value ranks a process only within its session, so the unit tests get a
 # session of their own whose autogroup is set to nice 19, and the idle scheduling policy on top.
 #

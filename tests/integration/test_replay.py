@@ -104,7 +104,10 @@ def test_rosbag_play_matches_offline_evaluation(recorded_session, ros, rospy_nod
     for car, _ in CARS:
         mine = [k for k in offline if k[0] == car]
         covered = sum(k in online for k in mine) / len(mine)
-        assert covered >= MIN_COVERAGE, f"{car}: replay reproduced {covered:.0%} of {len(mine)} offline windows"
+        missing = sorted(k[1] for k in mine if k not in online)
+        assert covered >= MIN_COVERAGE, (f"{car}: replay reproduced {covered:.0%} of {len(mine)} offline windows; "
+                                         f"missing grid indices {missing}; rosbag play {replay_wall_s:.1f} s; "
+                                         f"detector log:\n{ros.log_tail(3000)}")
     # the speeding car must look different from the nominal one, or the comparison would be vacuous
     spread = np.ptp(list(offline.values()))
     assert spread > 0.05, f"all offline probabilities within {spread:.3f}: a degenerate comparison"
