@@ -55,8 +55,8 @@ def _stop(procs, timeout: float = 10.0) -> None:
     """Stop processes (one Popen or several) at once: SIGINT each process group (roslaunch shuts its
     nodes down cleanly), then SIGTERM, SIGKILL whatever is left; then SIGKILL whatever they had
     started and is still running (a roslaunch killed while its nodes took long to stop leaves them
-    orphaned otherwise). Together, because roslaunch stops its nodes one after another and a rospy
-    node takes about 0.7 s to exit: launches stopped in turn add up to seconds per session."""
+    orphaned otherwise). Together, because a rospy node takes about 0.7 s to exit on SIGINT and each
+    roslaunch waits for its nodes: launches stopped in turn added up to seconds per session."""
     live = [p for p in ([procs] if isinstance(procs, subprocess.Popen) else procs) if p.poll() is None]
     trees = [_process_tree(p.pid) for p in live]
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
