@@ -4,12 +4,12 @@ import ast
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from hang_guard import hang_guard
 
-ROOT = Path(__file__).resolve().parents[2]
+from minicity_experiments.ros_session import ROOT
+
 
 # inference on a thread of its own, as the node's worker does; prints the env and the OpenMP team
 # size a parallel region of that thread gets (libgomp's, as loaded by torch; torch.set_num_threads

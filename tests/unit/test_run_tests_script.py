@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from hang_guard import hang_guard
 
-ROOT = Path(__file__).resolve().parents[2]
+from minicity_experiments.ros_session import ROOT
 
 
 @pytest.mark.skipif(os.environ.get("MINICITY_UNIT_TESTS_AT_IDLE") != "1",

@@ -52,12 +52,12 @@ def _start_time(pid: int):
 
 
 def _stop(procs, timeout: float = 10.0) -> None:
-    """Stop processes (one Popen or several) at once: SIGINT each process group (roslaunch shuts its
+    """Stop processes at once: SIGINT each process group (roslaunch shuts its
     nodes down cleanly), then SIGTERM, SIGKILL whatever is left; then SIGKILL whatever they had
     started and is still running (a roslaunch killed while its nodes took long to stop leaves them
     orphaned otherwise). Together, because a rospy node takes about 0.7 s to exit on SIGINT and each
     roslaunch waits for its nodes: launches stopped in turn added up to seconds per session."""
-    live = [p for p in ([procs] if isinstance(procs, subprocess.Popen) else procs) if p.poll() is None]
+    live = [p for p in procs if p.poll() is None]
     trees = [_process_tree(p.pid) for p in live]
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
         for p in live:
@@ -216,7 +216,7 @@ class RosSession:
     def close(self) -> None:
         """Stop everything this session started, the master last (a node shutting down unregisters)."""
         _stop([p for p in self.procs if p is not self.master])
-        _stop(self.master)
+        _stop([self.master])
         self.procs.clear()
         shutil.rmtree(self.tmp, ignore_errors=True)
 
