@@ -1,25 +1,11 @@
 """Headless batch SIL of the whole intelligent intersection, in one process and on sim time.
 
-Composes the library objects the ROS nodes use, wired the way the nodes wire them:
-
-* :class:`minicity_sim.world.World` + :class:`minicity_sim.mocap.Mocap` (the sim node),
-* :class:`minicity_experiments.driver.FleetDriver` with each car's failure profile and the lane
-  observation model (:class:`minicity_experiments.lane_observation.LaneObservationModel`),
-* per car the car's step (:class:`minicity_autonomy.car_step.CarStep`, what ``nodes/autonomy``
-  calls) fed the session's mocap samples and stamped perception reports, never the ground truth;
-  its intersection client's requests reach the reservation manager (``_reserve``, the service) and
-  its releases ``_release`` (the topic); its safety stop goes to the car's mux in the same tick,
-* one intersection computer per intersection of the map, each the step the nodes of its
-  intersection.launch call, :class:`intersection_manager.intersection_step.IntersectionStep`:
-  every visible noisy mocap pose with its stamp (as a PoseStamped's fields) and the sim clock's now
-  -> validation (the cars within its watch radius) and windows -> one batched tick each time a new
-  2 Hz sample exists -> warnings delivered to the clients in its entrance zones, naming the
-  intersection (``nodes/failure_detector``'s :class:`~intersection_manager.intersection_step.DetectorStep`)
-  -> for each estimate the flag or clear of its controller (``nodes/reservation_manager``'s step,
-  chosen by the map's ``control``: :class:`~intersection_manager.intersection_step.ReservationStep`,
-  which also serves the requests and releases sent to that intersection, or the fixed-time light
-  :class:`~intersection_manager.intersection_step.SignalControllerStep`, whose lights reach every
-  client every 0.5 s as the node's latched ``signal_state`` does).
+:class:`BatchCity` is an evaluation session on the one batch SIL composition,
+:class:`minicity_experiments.batch_sil.BatchSil` (the world with its mocap and obstacle sensor, the
+fleet of car steps with lane observation, one intersection computer per intersection, the clock):
+it places the cars by a scenario and records, per control tick, what the evaluations score
+(poses, speeds, box occupancy, warnings, stops, permissions, stop-line margins), the passages
+through the box, the world's events and the smallest footprint distances near a box.
 
 The in-process hops have no latency of their own (the ROS hops take a few ms); the mocap frames
 arrive as the sim node publishes them, ``latency_s`` (mocap.yaml) after the capture stamp they carry.
@@ -37,25 +23,11 @@ the box at about the same time (seeded jitter), the setting of ``minicity safety
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
 
-from minicity_autonomy.package_paths import CONFIG_DIR as _AUTONOMY_CONFIG_DIR
-
-from intersection_manager.intersection_step import MocapPose
-
-AUTONOMY_CONFIG = _AUTONOMY_CONFIG_DIR / "autonomy.yaml"
-
-
-def load_client_params(path=AUTONOMY_CONFIG):
-    """IntersectionClient parameters from the autonomy node's yaml (``intersection:`` section)."""
-    from minicity_autonomy.intersection_client import ClientParams
-    from minicity_common.params import load_params_yaml
-
-    return load_params_yaml(ClientParams, path, "autonomy", section="intersection")
+from minicity_experiments.batch_sil import BatchSil, SessionSeeds, load_client_params  # noqa: F401 (re-exported)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -281,18 +253,8 @@ class BatchCity:
                  detector_params=None, reservation_params=None, client_params=None,
                  world_dt_s: float = 0.01, control_period_s: float = 0.05, intersection_id: str = "I0",
                  near_box_margin_m: float = 0.5, lane_observation: bool = True, planner_params=None):
-        from minicity_experiments.lane_observation import LaneObservationModel, LaneObservationParams
-        from intersection_manager.intersection_step import (RESERVATION, RESERVATION_CONFIG, DetectorStep,
-                                                            IntersectionStep, ReservationNodeParams, controller_for,
-                                                            load_detector_params, load_reservation_params)
-        from minicity_common.params import load_params_yaml
-        from intersection_manager.online import OnlineDetectorParams
-        from intersection_manager.reservations import ReservationParams
-        from failure_injection.modes import is_unsafe
-        from minicity_experiments.driver import FleetDriver
+        from intersection_manager.intersection_step import RESERVATION
         from minicity_common.map import CityMap, load_map
-        from minicity_sim.mocap import Mocap, MocapParams
-        from minicity_sim.world import World
 
         cars = [(str(n), str(m)) for n, m in cars]
         if not cars:
@@ -311,29 +273,15 @@ class BatchCity:
         n = len(cars)
         self.n = n
         s_world, s_mocap, s_fleet, s_lanes, s_scenario = np.random.SeedSequence(self.seed).spawn(5)
-
-        self.world = World(self.map, n, rng=np.random.default_rng(s_world), dt=world_dt_s, names=self.names,
-                           spawn=False)
-        self.mocap = Mocap(MocapParams.from_yaml(), n, np.random.default_rng(s_mocap),
-                           occlusion_zones=self.map.mocap_occlusion_zones)
-        if lane_observation:
-            self.lanes = LaneObservationModel(LaneObservationParams.from_yaml(), n, np.random.default_rng(s_lanes))
-        else:
-            self.lanes = None
-        # the cars, fed as the nodes are: the session's mocap samples (on_mocap in step), stamped
-        # perception; reservations through _reserve/_release (the service and topic of the nodes)
-        from minicity_autonomy.car_step import load_autonomy_params
-
-        autonomy = replace(load_autonomy_params(), intersection=client_params or load_client_params())
-        if planner_params is not None:
-            autonomy = replace(autonomy, planner=planner_params)
-        self.fleet = FleetDriver(self.world, [m for _, m in cars], seed=int(s_fleet.generate_state(1)[0]),
-                                 detections=self.lanes, reserve=self._reserve, release=self._release,
-                                 mocap="external", autonomy_params=autonomy)
-        if self.lanes is not None:
-            self.lanes.bind(self.fleet)
-        self.modes = [d.mode for d in self.fleet.drivers]
-        self.unsafe = [bool(is_unsafe(m)) for m in self.modes]
+        self.sil = BatchSil(self.map, cars, SessionSeeds(s_world, s_mocap, s_fleet, s_lanes), detector=detector,
+                            detector_params=detector_params, reservation_params=reservation_params,
+                            client_params=client_params, warnings=warnings, reservations=reservations,
+                            lanes="model" if lane_observation else None, world_dt_s=world_dt_s,
+                            control_period_s=control_period_s, planner_params=planner_params, spawn=False)
+        sil = self.sil
+        self.world, self.mocap, self.lanes, self.fleet = sil.world, sil.mocap, sil.lanes, sil.fleet
+        self.modes, self.unsafe, self.clients = sil.modes, sil.unsafe, sil.clients
+        self.hidden = sil.hidden           # cars outside the mocap volume (a person carries them)
 
         # scenario: where the cars start and which way they go
         scenario = CrossingScenario(intersection_id=intersection_id) if scenario is None else scenario
@@ -350,51 +298,15 @@ class BatchCity:
                 if route:
                     drv.planner.route = list(route)
 
-        # one intersection computer per intersection of the map (intersection.launch each)
-        self.detector = None
-        dparams = None
-        if detector is not None:
-            from intersection_manager.checkpoint import load_detector
-
-            if isinstance(detector_params, OnlineDetectorParams):
-                dparams = detector_params
-            else:
-                overrides = dict(detector_params or {})
-                if isinstance(detector, (str, Path)):
-                    overrides.setdefault("model", str(detector))
-                dparams = load_detector_params(**{"map_name": self.map.name, **overrides})
-            if isinstance(detector, (str, Path)):
-                detector = load_detector(str(detector), expected_L=dparams.L, expected_rate_hz=dparams.rate_hz,
-                                         map_name=self.map.name)
-            self.detector = detector
-        if isinstance(reservation_params, ReservationParams):
-            rparams = reservation_params
-        else:
-            rparams = load_reservation_params(**dict(reservation_params or {}))
-        rparams = replace(rparams, known_vehicles=sorted(set(rparams.known_vehicles) | set(self.names)))
-        clearance = load_params_yaml(ReservationNodeParams, RESERVATION_CONFIG, "reservation config").clearance_speed_mps
-        self.intersections, self.controllers = {}, {}
-        for iid, it in self.map.intersections.items():
-            controller = None
-            if it.control != RESERVATION or self.reservations_enabled:
-                controller = controller_for(self.map, iid, rparams, clearance, known_vehicles=self.names)
-                self.controllers[iid] = controller
-            detector_step = (DetectorStep.from_params(detector, replace(dparams, intersection_id=iid), self.names,
-                                                      self.map) if detector is not None else None)
-            self.intersections[iid] = IntersectionStep(detector_step, controller,
-                                                       flags_to_reservations=self.warnings_enabled)
+        self.detector = sil.detector
+        self.intersections, self.controllers = sil.intersections, sil.controllers
         self.intersection = self.intersections[intersection_id]
         self.online = self.intersection.detector.online if self.intersection.detector is not None else None
         self.reservation_step = self.intersection.reservations if self.map.intersections[intersection_id].control \
             == RESERVATION else None
         self.manager = self.reservation_step.manager if self.reservation_step is not None else None
-        self._granted = {}          # (car index, reservation id) -> intersection that granted it
-        self.clients = [d.car.client for d in self.fleet.drivers]     # each car step's intersection client
         self.control_period_s = float(control_period_s)
-        self.world.add_driver(self.fleet, self.control_period_s)
 
-        self._next_signal_t = 0.0
-        self._signal_period = 0.5    # s, the reservation node's 2 Hz signal timer (ticks the manager)
         self._approach_lanes = {a.lane_id for it in self.map.intersections.values() for a in it.approaches}
         # stop_line_margin is recorded this close to the stop line (m): the entrance zone and a bit
         self._margin_range_m = self.map.intersections[intersection_id].entrance_length + 1.0
@@ -403,70 +315,15 @@ class BatchCity:
         self.result.passages = {nm: [] for nm in self.names}
         self._rec = {k: [] for k in ("t", "poses", "speeds", "in_box", "warned", "safety_stop", "permission",
                                      "stop_line_margin")}
+        logs = sil.logs                    # the session's logs are the result's
+        self.result.estimates, self.result.warnings, self.result.requests = logs.estimates, logs.warnings, logs.requests
+        self.result.releases, self.result.revoked, self.result.first_flag_t = logs.releases, logs.revoked, logs.first_flag_t
         self._inside = np.zeros(n, bool)
-        self.hidden = np.zeros(n, bool)    # cars outside the mocap volume (a person carries them)
-        self.last_mocap = []               # the mocap frames the last step delivered (MocapSample)
 
-    # ---- the car side: what nodes/autonomy's service call and release topic reach ----------------
-    def _reserve(self, i, t, request):
-        """A car's reservation request to the intersection it names (that intersection's
-        request_reservation service): (granted, id, valid_until) or None when that intersection has
-        no reservation manager (the car then uses the all-way stop)."""
-        step = self.controllers.get(request.intersection_id)
-        if step is None or step.control != "reservation":
-            return None
-        d = step.request(self.names[i], request.entry_lane, request.turn, request.arrival_time, request.speed, t)
-        r = d.reservation
-        if r is not None:
-            self._granted[(i, r.id)] = request.intersection_id
-        self.result.requests.append({"t": round(t, 3), "vehicle": self.names[i], "intersection": request.intersection_id,
-                                     "lane": request.entry_lane, "turn": request.turn,
-                                     "arrival": round(request.arrival_time, 3), "granted": bool(d.granted),
-                                     "reason": d.reason, "id": r.id if r is not None else 0})
-        return d.granted, r.id if r is not None else 0, r.valid_until if r is not None else 0.0
-
-    def _release(self, i, t, reservation_id):
-        """The car's release topic of the intersection that granted ``reservation_id``."""
-        iid = self._granted.pop((i, int(reservation_id)), None)
-        step = self.controllers.get(iid)
-        if step is not None:
-            freed = step.release(int(reservation_id))
-            self.result.releases.append({"t": round(t, 3), "vehicle": self.names[i], "intersection": iid,
-                                         "id": int(reservation_id), "freed": len(freed)})
-
-    # ---- the intersection computer (nodes/failure_detector + nodes/reservation_manager) --------
-    def _record_tick(self, iid, t, out):
-        """Log one tick of intersection ``iid`` and deliver its warnings to the clients."""
-        for e in out.estimates:
-            flagged = e.vehicle_id in out.flagged
-            self.result.estimates.append({"t": round(t, 3), "intersection": iid, "vehicle": e.vehicle_id,
-                                          "probability": round(e.probability, 5), "flagged": flagged})
-            if flagged:
-                self.result.first_flag_t.setdefault(e.vehicle_id, round(t, 3))
-        if not self.warnings_enabled:
-            return
-        for recipient, w in out.warnings.items():
-            if recipient in self.names:
-                self.clients[self.names.index(recipient)].on_warning(t, w.active, iid)
-            self.result.warnings.append({"t": round(t, 3), "intersection": iid, "recipient": recipient,
-                                         "active": bool(w.active), "flagged": list(w.flagged)})
-        for r, because in out.revoked:
-            self.result.revoked.append({"t": round(t, 3), "intersection": iid, "vehicle": r.vehicle_id, "id": r.id,
-                                        "because": because})
-
-    def _heartbeat(self, t):
-        """Each controller node's 2 Hz signal timer (ticks the manager or computes the light) and both
-        nodes' heartbeats, heard by every client as the autonomy node hears each intersection's
-        /intersection/<id>/signal_state (with its lights) and /intersection/<id>/detector_status."""
-        for iid, step in self.intersections.items():
-            signal = step.reservations.tick(t) if step.reservations is not None else None
-            lights = step.reservations.lights(t) if signal is not None and signal.control == "signal" else {}
-            ready = step.detector.status(t).ready if step.detector is not None else None
-            for client in self.clients:
-                if signal is not None:
-                    client.on_signal(t, iid, signal.control, lights)
-                if ready is not None:
-                    client.on_heartbeat(t, "detector", ready, iid)
+    @property
+    def last_mocap(self) -> list:
+        """The mocap frames the last step delivered (MocapSample)."""
+        return self.sil.last_mocap
 
     # ---- stepping -----------------------------------------------------------------------------
     def _in_box(self, corners) -> np.ndarray:
@@ -512,28 +369,13 @@ class BatchCity:
     def step(self):
         """One world step (dt): drivers, dynamics, mocap, detector tick when a 2 Hz sample is new."""
         w = self.world
-        events = w.step()
+        events = self.sil.step()
         t = w.t
         for ev in events:
             self.result.events.append({"t": round(ev.t, 3), "kind": ev.kind, "cars": [self.names[k] for k in ev.cars],
                                        "x": round(ev.x, 3), "y": round(ev.y, 3),
                                        "near_box": bool(self.map.near_intersection_many([[ev.x, ev.y]],
                                                                                          self.near_box_margin_m)[0])})
-        self.last_mocap = self.mocap.poll(t, w.poses)    # frames delivered now, stamped at capture
-        if self.hidden.any():                             # carried out of the mocap volume
-            self.last_mocap = [s._replace(visible=s.visible & ~self.hidden) for s in self.last_mocap]
-        for sample in self.last_mocap:
-            self.fleet.on_mocap(sample.stamp, sample.visible, sample.poses)   # the cars' localization
-            if self.detector is not None:
-                poses = [MocapPose.from_yaw(self.names[j], sample.stamp, *sample.poses[j])
-                         for j in np.flatnonzero(sample.visible)]
-                for iid, step in self.intersections.items():
-                    out = step.step(t, poses)
-                    if out is not None:
-                        self._record_tick(iid, t, out)
-        if t + 1e-9 >= self._next_signal_t:
-            self._heartbeat(t)
-            self._next_signal_t += self._signal_period
         corners = w.footprints()
         inside = self._in_box(corners)
         for i in np.flatnonzero(inside != self._inside):

@@ -19,15 +19,15 @@ def add_arguments(parser):
 
 def simulate_mode(city_map, mode: str, duration: float, seed: int) -> np.ndarray:
     """[N,2] rear-axle positions of one car driving ``duration`` s in ``mode``."""
-    from minicity_experiments.driver import FleetDriver
-    from minicity_sim.world import World
+    from minicity_experiments.batch_sil import BatchSil, SessionSeeds
 
-    world = World(city_map, n_cars=1, rng=np.random.default_rng(seed), dt=0.01)
-    world.add_driver(FleetDriver(world, mode, seed=seed), period_s=0.05)
+    session = BatchSil(city_map, [("car1", mode)], SessionSeeds(*np.random.SeedSequence(seed).spawn(4)),
+                       intersections=False, lanes=None, spawn=None)
     xy = []
-    for _ in range(int(duration / 0.1)):
-        world.step(10)
-        xy.append(world.poses[0, :2])
+    for k in range(int(duration / 0.01)):
+        session.step()
+        if k % 10 == 9:
+            xy.append(session.world.poses[0, :2].copy())
     return np.array(xy)
 
 

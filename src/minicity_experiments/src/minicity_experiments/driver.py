@@ -34,29 +34,7 @@ from minicity_autonomy.controller import ControllerParams
 from minicity_autonomy.limits import Limits
 from minicity_autonomy.mux import SAFETY_STOP, CommandMux, MuxParams, load_mux_params
 from minicity_autonomy.planner import PlannerParams, PlanOutput, map_lane_lines
-from minicity_common.params import ParameterError, load_params_yaml, require_finite
-
-
-@dataclass
-class PerceptionParams:
-    """The sim node's obstacle sensor (``perception:`` of minicity_sim's config/sim.yaml)."""
-
-    range_m: float = 3.0
-    fov_rad: float = 2.1
-    rate: float = 10.0
-
-    def validate(self, origin: str):
-        require_finite(origin, range_m=self.range_m, fov_rad=self.fov_rad, rate=self.rate)
-        if not (self.range_m > 0 and self.fov_rad > 0 and self.rate > 0):
-            raise ParameterError(f"{origin}: range_m, fov_rad and rate must be > 0")
-        self.range_m, self.fov_rad, self.rate = float(self.range_m), float(self.fov_rad), float(self.rate)
-
-    @classmethod
-    def from_yaml(cls, path=None) -> "PerceptionParams":
-        from minicity_sim.mocap import CONFIG_DIR as SIM_CONFIG_DIR
-
-        return load_params_yaml(cls, path if path is not None else SIM_CONFIG_DIR / "sim.yaml", "sim",
-                                section="perception")
+from minicity_sim.sil import PerceptionParams, SilWorld, attach_sensors
 
 
 @dataclass
@@ -205,16 +183,16 @@ class FleetDriver:
     ``(i, t, reservation_id)``. ``mocap``: None = the fleet samples its own motion capture every
     world step (mocap.yaml, seeded from ``seed``); "external" = the caller polls its Mocap and
     passes each sample to :meth:`on_mocap`. ``outputs`` holds the last DriverOutput per car.
-    ``driver_kw`` go to every :class:`AutonomyDriver` (e.g. ``severity=(0.1, 0.3)``).
+    ``driver_kw`` go to every :class:`AutonomyDriver` (e.g. ``severity=(0.1, 0.3)``). ``sensors``:
+    the session's :class:`minicity_sim.sil.SilWorld`, whose obstacle sensor reports the cars get
+    (default: the fleet's own around ``world``, with ``perception``).
 
     Building it registers a per-step sensing hook on the world (own mocap, perception reports);
     register the fleet itself afterwards so the cars sense before they plan.
     """
 
     def __init__(self, world, profiles=None, seed: int = 0, detections=None, reserve=None, release=None,
-                 mocap=None, perception: PerceptionParams = None, **driver_kw):
-        from minicity_sim.mocap import Mocap, MocapParams
-
+                 mocap=None, perception: PerceptionParams = None, sensors: SilWorld = None, **driver_kw):
         n = world.n
         if not isinstance(profiles, (list, tuple)):
             profiles = [profiles] * n
@@ -229,10 +207,12 @@ class FleetDriver:
         self.reserve = reserve
         self.release = release
         self.outputs = [None] * n
-        self.perception = perception or PerceptionParams.from_yaml()
-        self._next_sense = world.t
-        self.mocap = (Mocap(MocapParams.from_yaml(), n, np.random.default_rng(seeds[n]),
-                            occlusion_zones=world.map.mocap_occlusion_zones) if mocap is None else None)
+        if sensors is None:
+            sensors = attach_sensors(world, np.random.default_rng(seeds[n]) if mocap is None else None,
+                                     perception=perception)
+        self.sensors = sensors
+        self.perception = sensors.perception
+        self._own_mocap = mocap is None
         world.add_driver(self._sense)
 
     # ---- what the cars' sensors deliver --------------------------------------------------------
@@ -243,17 +223,12 @@ class FleetDriver:
             self.drivers[j].car.on_pose(t, *body_poses[j])
 
     def _sense(self, world):
-        t = world.t
-        if self.mocap is not None:
-            for sample in self.mocap.poll(t, world.poses):
+        if self._own_mocap:
+            for sample in self.sensors.mocap.poll(world.t, world.poses):
                 self.on_mocap(sample.stamp, sample.visible, sample.poses)
-        if t + 1e-9 >= self._next_sense:
-            from minicity_sim.perception import perceived_cars
-
-            self._next_sense += 1.0 / self.perception.rate
-            poses = world.poses
-            seen = (perceived_cars(poses, self.perception.range_m, self.perception.fov_rad) if world.n > 1
-                    else [np.zeros((0, 3))])
+        seen = self.sensors.perceive()
+        if seen is not None:
+            t = world.t
             for drv, cars in zip(self.drivers, seen):
                 drv.car.on_perceived(t, cars)
         return None

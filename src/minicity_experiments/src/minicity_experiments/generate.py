@@ -224,36 +224,41 @@ def simulate_run(spec: RunSpec, params: GenerateParams, out_dir) -> dict:
     return entry
 
 
+def _seeds(spec: RunSpec):
+    """The run's random streams: ``SeedSequence([seed, run index])`` only (module doc)."""
+    return np.random.SeedSequence([int(spec.seed), int(spec.index)])
+
+
+def _lane_params(params: GenerateParams):
+    """The lane observation model's parameters (``params.lane_observation``, default its yaml)."""
+    from minicity_experiments.lane_observation import LaneObservationParams
+
+    return LaneObservationParams.from_yaml(params.lane_observation) if params.lane_observation \
+        else LaneObservationParams.from_yaml()
+
+
 def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
+    """One free run: the cars drive the map on the planners' all-way stop, no intersection
+    computer, each in one mode for the whole run; they localize from the poses written to the bag."""
+    from minicity_experiments.batch_sil import BatchSil, SessionSeeds
     from minicity_learning.bagio import BagWriter
-    from minicity_experiments.lane_observation import CameraInTheLoop, LaneObservationModel, LaneObservationParams
-    from minicity_experiments.driver import FleetDriver
-    from minicity_sim.mocap import Mocap, MocapParams
-    from minicity_sim.world import World
+    from minicity_sim.mocap import MocapParams
 
     n = len(spec.profiles)
     city = _load_map(params.map_name)
-    ss = np.random.SeedSequence([int(spec.seed), int(spec.index)])
-    s_world, s_mocap, s_fleet, s_lanes = ss.spawn(4)
     names = [f"car{j + 1}" for j in range(n)]
-    world = World(city, n, rng=np.random.default_rng(s_world), dt=params.world_dt_s, names=names)
+    lane_params = _lane_params(params)
+    session = BatchSil(city, list(zip(names, spec.profiles)), SessionSeeds(*_seeds(spec).spawn(4)),
+                       intersections=False, lanes="camera" if spec.camera else "model", lane_params=lane_params,
+                       world_dt_s=params.world_dt_s, control_period_s=params.control_period_s, spawn=None)
+    world, fleet = session.world, session.fleet
     mocap_params = MocapParams.from_yaml()
-    mocap = Mocap(mocap_params, n, np.random.default_rng(s_mocap), occlusion_zones=city.mocap_occlusion_zones)
-    lane_params = (LaneObservationParams.from_yaml(params.lane_observation) if params.lane_observation
-                   else LaneObservationParams.from_yaml())
-    if spec.camera:
-        lanes = CameraInTheLoop(city, n, np.random.default_rng(s_lanes), lane_params.camera_rate_hz)
-    else:
-        lanes = LaneObservationModel(lane_params, n, np.random.default_rng(s_lanes))
-    fleet = FleetDriver(world, list(spec.profiles), seed=int(s_fleet.generate_state(1)[0]), detections=lanes,
-                        mocap="external")      # the cars localize from the poses written to the bag
-    lanes.bind(fleet)
-
     epoch = float(params.epoch_s)
     pose_topics = [mocap_params.topic(c) for c in names]
     cmd_topics = [params.command_topic.format(car=c) for c in names]
     cars = [_car_entry(names[j], drv.status()) for j, drv in enumerate(fleet.drivers)]
     handovers = _Handovers(params, world, city, cars)
+    session.sil.visible_at = handovers.visible
     compression = None if params.compression == "none" else params.compression
 
     with BagWriter(bag_path, compression=compression) as bag:
@@ -262,29 +267,42 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
             bag.write_failure_status(params.status_topic.format(car=names[j]), epoch, names[j], st["mode"],
                                      st["unsafe"], st["profile"], st["param_names"], st["param_values"])
 
-        def drive(w):
-            t = w.t
-            handovers.place_due(t, fleet.drivers)
-            steer, speed = fleet(w)
-            for j in range(n):
-                bag.write_ackermann(cmd_topics[j], epoch + t, float(steer[j]), float(speed[j]))
+        def commanded(t):
+            _write_commands(bag, cmd_topics, epoch + t, fleet.outputs)
             handovers.check(t)
-            return steer, speed
 
-        world.add_driver(drive, params.control_period_s)
-        n_steps = int(round(spec.duration_s / world.dt))
-        frame_id = mocap_params.frame_id
-        for _ in range(n_steps):
-            events = world.step()
-            t = world.t
-            for sample in mocap.poll(t, world.poses):   # delivered now (t), stamped at capture, as the sim node
-                visible = sample.visible & handovers.visible(sample.stamp)
-                fleet.on_mocap(sample.stamp, visible, sample.poses)
-                _write_poses(bag, pose_topics, epoch, sample._replace(visible=visible), t, frame_id, cars)
-            _write_events(bag, params, epoch, events, cars, names)
-            if handovers.ended:
-                break
-    return _run_entry(world, cars, handovers.ended, int(lanes.frames))
+        session.before_control = lambda t: handovers.place_due(t, fleet.drivers)
+        session.after_control = commanded
+        _run(session, spec, params, bag, pose_topics, epoch, mocap_params.frame_id, cars, names, handovers)
+    return _run_entry(world, cars, handovers.ended, int(session.lanes.frames))
+
+
+def _run(session, spec, params, bag, pose_topics, epoch, frame_id, cars, names, handovers, before_step=None,
+         after_tick=None):
+    """Step ``session`` for the run's duration, writing every delivered mocap frame and world event;
+    ``before_step(t)`` runs before each world step, ``after_tick(t)`` after each step that held a
+    control tick (t: the time of the tick)."""
+    world = session.world
+    per_tick = max(int(round(params.control_period_s / params.world_dt_s)), 1)
+    for _ in range(int(round(spec.duration_s / world.dt))):
+        t = world.t
+        tick = world.steps % per_tick == 0
+        if before_step is not None:
+            before_step(t, tick)
+        events = session.step()
+        if tick and after_tick is not None:
+            after_tick(t)
+        for sample in session.last_mocap:
+            _write_poses(bag, pose_topics, epoch, sample, world.t, frame_id, cars)
+        _write_events(bag, params, epoch, events, cars, names)
+        if handovers.ended:
+            break
+
+
+def _write_commands(bag, topics, t, outputs):
+    """The mux outputs of one control tick, at bag time ``t``."""
+    for topic, out in zip(topics, outputs):
+        bag.write_ackermann(topic, t, float(out.steering_angle), float(out.speed))
 
 
 class _Handovers:
@@ -364,28 +382,29 @@ def _car_entry(name, status) -> dict:
 
 
 def _simulate_city(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
-    """One city-traffic run: the batch city (every intersection computer's light or reservations,
-    no warnings: the detectors are what the data is for), every car on an endless seeded mission,
-    each failing car on a :func:`failure_injection.schedule.draw_schedule` schedule with its
-    parameters drawn at ``params.severity`` (or its profile's own range)."""
+    """One city-traffic run: every intersection computer's light or reservations, no detector
+    (the detectors are what the data is for), every car on an endless seeded mission, each failing
+    car on a :func:`failure_injection.schedule.draw_schedule` schedule with its parameters drawn at
+    ``params.severity`` (or its profile's own range)."""
     from failure_injection.profiles import draw_parameters, load_profile
     from failure_injection.schedule import draw_schedule
     from minicity_autonomy.planner import load_planner_params
     from minicity_learning.bagio import BagWriter
-    from minicity_experiments.batch_city import BatchCity
+    from minicity_experiments.batch_sil import BatchSil, SessionSeeds
     from minicity_sim.mocap import MocapParams
 
     n = len(spec.profiles)
     city = _load_map(params.map_name)
-    ss = np.random.SeedSequence([int(spec.seed), int(spec.index)])
-    s_city, s_spawn, s_schedule, s_draw = ss.spawn(4)
+    lane_params = _lane_params(params)
+    s_city, s_spawn, s_schedule, s_draw = _seeds(spec).spawn(4)
     names = [f"car{j + 1}" for j in range(n)]
     spawns = city.spawn_poses(n, np.random.default_rng(s_spawn))
-    bc = BatchCity([(nm, "nominal") for nm in names], detector=None, seed=int(s_city.generate_state(1)[0]),
-                   warnings=False, scenario=spawns, city_map=city, intersection_id=next(iter(city.intersections)),
-                   world_dt_s=params.world_dt_s, control_period_s=params.control_period_s,
-                   planner_params=load_planner_params(route_mode="mission", mission_kind="endless"))
-    world, fleet = bc.world, bc.fleet
+    s_world, s_mocap, s_fleet, s_lanes, _ = np.random.SeedSequence(int(s_city.generate_state(1)[0])).spawn(5)
+    session = BatchSil(city, [(nm, "nominal") for nm in names], SessionSeeds(s_world, s_mocap, s_fleet, s_lanes),
+                       warnings=False, lane_params=lane_params, world_dt_s=params.world_dt_s, control_period_s=params.control_period_s,
+                       planner_params=load_planner_params(route_mode="mission", mission_kind="endless"),
+                       spawn=spawns)
+    world, fleet = session.world, session.fleet
     schedule_params = params.schedule_params()
     rng_schedule, rng_draw = np.random.default_rng(s_schedule), np.random.default_rng(s_draw)
     severity = params.severity or None
@@ -404,7 +423,6 @@ def _simulate_city(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dic
     cmd_topics = [params.command_topic.format(car=c) for c in names]
     status_topics = [params.status_topic.format(car=c) for c in names]
     cars = []
-    per_tick = max(int(round(params.control_period_s / params.world_dt_s)), 1)
     compression = None if params.compression == "none" else params.compression
     next_phase = [0] * n
 
@@ -431,26 +449,20 @@ def _simulate_city(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dic
             cars[j].update(mode=prof.mode, unsafe=prof.unsafe, profile=prof.name,
                            parameters={k: float(v) for k, v in drawn[j][prof_name].items()})
         handovers = _Handovers(params, world, city, cars)
-        n_steps = int(round(spec.duration_s / world.dt))
-        for _ in range(n_steps):
-            t = world.t
-            tick = world.steps % per_tick == 0
+
+        def before_step(t, tick):
             if tick:
                 switch_due(t)
                 handovers.place_due(t, fleet.drivers)
-            bc.hidden[:] = ~handovers.visible(t + world.dt)
-            events = bc.step()
-            if tick:
-                for j in range(n):
-                    out = fleet.outputs[j]
-                    bag.write_ackermann(cmd_topics[j], epoch + t, float(out.steering_angle), float(out.speed))
-                handovers.check(t)
-            for sample in bc.last_mocap:
-                _write_poses(bag, pose_topics, epoch, sample, world.t, mocap_params.frame_id, cars)
-            _write_events(bag, params, epoch, events, cars, names)
-            if handovers.ended:
-                break
-    entry = _run_entry(world, cars, handovers.ended, int(bc.lanes.frames) if bc.lanes is not None else 0)
+            session.hidden[:] = ~handovers.visible(t + world.dt)
+
+        def after_tick(t):
+            _write_commands(bag, cmd_topics, epoch + t, fleet.outputs)
+            handovers.check(t)
+
+        _run(session, spec, params, bag, pose_topics, epoch, mocap_params.frame_id, cars, names, handovers,
+             before_step, after_tick)
+    entry = _run_entry(world, cars, handovers.ended, int(session.lanes.frames) if session.lanes is not None else 0)
     entry["destinations_reached"] = [len(d.planner.mission.reached) if d.planner.mission is not None else 0
                                      for d in fleet.drivers]
     return entry

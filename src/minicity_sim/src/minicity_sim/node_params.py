@@ -12,6 +12,7 @@ from minicity_sim.camera import RenderParams
 from minicity_sim.mocap import MocapParams
 from minicity_sim.vehicle import VehicleParams
 from minicity_sim.lockstep import LockstepParams
+from minicity_sim.sil import PerceptionParams
 
 
 def car_names(cars, origin: str) -> list:
@@ -28,21 +29,6 @@ def car_names(cars, origin: str) -> list:
 def check_cpu_priority(nice, origin: str) -> None:
     if isinstance(nice, bool) or not isinstance(nice, int) or not -20 <= nice <= 19:
         raise ParameterError(f"{origin}: 'cpu_priority' must be an integer nice value in [-20, 19], got {nice!r}")
-
-
-@dataclass
-class PerceptionParams:
-    """The lidar stand-in of ``nodes/sim``: other cars a car's own sensors see."""
-
-    range_m: float = 3.0
-    fov_rad: float = 2.1
-    rate: float = 10.0
-
-    def validate(self, origin: str = "perception") -> None:
-        require_finite(origin, range_m=self.range_m, fov_rad=self.fov_rad, rate=self.rate)
-        for name in ("range_m", "fov_rad", "rate"):
-            if getattr(self, name) <= 0:
-                raise ParameterError(f"{origin}: '{name}' must be > 0, got {getattr(self, name)!r}")
 
 
 @dataclass
