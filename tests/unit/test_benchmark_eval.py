@@ -11,7 +11,7 @@ import pytest
 from hang_guard import hang_guard
 
 from failure_injection.modes import MODES
-from minicity_experiments.benchmark_city import closed_loop_false_flags, flag_episodes
+from minicity_experiments.benchmark_city import closed_loop_false_flags, flag_episodes, poisson_interval
 from minicity_learning.benchmark import (BenchmarkConfig, RunLabels, bootstrap_weights, column_masks,
                                          false_flag_episodes, score_method, weighted_auc)
 from minicity_learning.evaluation import roc_curve
@@ -183,6 +183,23 @@ def test_closed_loop_counts_the_flags_of_an_always_unsafe_detector():
     assert r["episodes"] >= 1 and r["per_car_hour"] == pytest.approx(r["episodes"] / (2 / 60), rel=1e-3)
     with pytest.raises(ValueError, match="--closed-loop-cars"):
         closed_loop_false_flags(AlwaysUnsafe(), cars=0)
+
+
+def test_poisson_interval_is_the_exact_garwood_interval():
+    assert poisson_interval(0, 1.0) == pytest.approx((0.0, 3.6889), abs=1e-4)      # the "rule of three" bound
+    lo, hi = poisson_interval(10, 2.0)
+    assert (lo, hi) == pytest.approx((4.7954 / 2, 18.3904 / 2), abs=1e-4)
+
+
+def test_closed_loop_car_hours_are_seeded_sessions_on_workers_with_a_poisson_interval():
+    pooled = closed_loop_false_flags(AlwaysUnsafe(), cars=2, minutes=0.5, seed=3, car_hours=0.04, workers=2)
+    assert pooled["sessions"] == 3 and pooled["seeds"] == [3, 4, 5] and pooled["car_hours"] == pytest.approx(0.05)
+    alone = [closed_loop_false_flags(AlwaysUnsafe(), cars=2, minutes=0.5, seed=s)["episodes"] for s in (3, 4, 5)]
+    assert pooled["episodes_per_session"] == alone and pooled["episodes"] == sum(alone)
+    lo, hi = pooled["per_car_hour_95ci"]
+    assert lo <= pooled["per_car_hour"] <= hi
+    with pytest.raises(ValueError, match="--closed-loop-car-hours"):
+        closed_loop_false_flags(AlwaysUnsafe(), car_hours=0)
 
 
 # ------------------------------------------------------------------ the command

@@ -356,15 +356,17 @@ class BatchCity:
     def _track_distances(self, t, corners):
         centres = corners.mean(axis=1)
         near = self.map.near_intersection_many(centres, self.near_box_margin_m)
-        for i in range(self.n):
-            for j in range(i + 1, self.n):
-                if not (near[i] or near[j]) or np.hypot(*(centres[i] - centres[j])) > 1.2:
-                    continue
-                d = footprint_distance(corners[i], corners[j])
-                key = f"{self.names[i]}|{self.names[j]}"
-                best = self.result.min_distance.get(key)
-                if best is None or d < best["d"]:
-                    self.result.min_distance[key] = {"d": round(d, 4), "t": round(t, 3), "near_box": True}
+        if not near.any():
+            return
+        gap = centres[:, None, :] - centres[None, :, :]
+        close = np.hypot(gap[..., 0], gap[..., 1]) <= 1.2
+        close &= near[:, None] | near[None, :]
+        for i, j in zip(*np.nonzero(np.triu(close, 1))):
+            d = footprint_distance(corners[i], corners[j])
+            key = f"{self.names[i]}|{self.names[j]}"
+            best = self.result.min_distance.get(key)
+            if best is None or d < best["d"]:
+                self.result.min_distance[key] = {"d": round(d, 4), "t": round(t, 3), "near_box": True}
 
     def step(self):
         """One world step (dt): drivers, dynamics, mocap, detector tick when a 2 Hz sample is new."""

@@ -41,6 +41,12 @@ def add_arguments(parser):
     parser.add_argument("--closed-loop-minutes", type=float, default=0.0,
                         help="also run each method online in a nominal batch city for this long (0: off)")
     parser.add_argument("--closed-loop-cars", type=int, default=4, help="nominal cars of the closed-loop city")
+    parser.add_argument("--closed-loop-car-hours", type=float, default=None,
+                        help="nominal car-hours per method in closed loop: sessions of --closed-loop-minutes with "
+                             "--closed-loop-cars (seeds --seed, --seed + 1, ...) until this exposure (default: one "
+                             "session)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="processes for the closed-loop sessions (default: one per core)")
     parser.add_argument("--compare", default=None, metavar="REPORT.json",
                         help="another run's --json report (e.g. results/benchmark/benchmark.json): say which "
                              "figures fall inside its 95 %% intervals")
@@ -57,6 +63,13 @@ def _check_outputs(args):
         raise ValueError(f"--closed-loop-minutes: must be >= 0 (0: off), got {args.closed_loop_minutes}")
     if args.closed_loop_minutes > 0 and args.closed_loop_cars < 1:
         raise ValueError(f"--closed-loop-cars: must be >= 1, got {args.closed_loop_cars}")
+    if args.closed_loop_car_hours is not None:
+        if not args.closed_loop_car_hours > 0:
+            raise ValueError(f"--closed-loop-car-hours: must be > 0, got {args.closed_loop_car_hours}")
+        if not args.closed_loop_minutes > 0:
+            raise ValueError("--closed-loop-car-hours: needs --closed-loop-minutes > 0 (the length of a session)")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers: must be >= 1, got {args.workers}")
 
 
 def _load_reference(path):
@@ -96,12 +109,21 @@ def run(args) -> int:
     if args.closed_loop_minutes > 0:
         from minicity_experiments.benchmark_city import closed_loop_false_flags
 
+        import os
+
         dets = {d.name: d for d in detectors}
+        workers = args.workers or os.cpu_count() or 1
         for name, m in report["methods"].items():
             print(f"[benchmark] closed loop: {name}, {args.closed_loop_cars} nominal cars, "
-                  f"{args.closed_loop_minutes:g} min")
-            m["closed_loop"] = closed_loop_false_flags(dets[name], args.closed_loop_cars, args.closed_loop_minutes,
-                                                       args.seed, report["map_name"] or "city")
+                  f"{args.closed_loop_minutes:g} min sessions"
+                  + (f" up to {args.closed_loop_car_hours:g} car-h on {workers} workers"
+                     if args.closed_loop_car_hours else ""), flush=True)
+            m["closed_loop"] = cl = closed_loop_false_flags(
+                dets[name], args.closed_loop_cars, args.closed_loop_minutes, args.seed, report["map_name"] or "city",
+                car_hours=args.closed_loop_car_hours, workers=workers)
+            print(f"[benchmark] closed loop: {name}: {cl['episodes']} false-flag episodes in {cl['car_hours']:g} "
+                  f"car-h = {cl['per_car_hour']:.2f}/car-h [95 % {cl['per_car_hour_95ci'][0]:.2f}, "
+                  f"{cl['per_car_hour_95ci'][1]:.2f}] ({cl['wall_s']:.0f} s)", flush=True)
     notes = list(report["notes"]) + [
         f"{report['runs']} runs, {report['windows']['all']} windows ({args.split} split); 95 % CIs: bootstrap "
         f"over runs ({cfg.bootstrap} resamples, seed {cfg.seed})",
@@ -119,8 +141,11 @@ def run(args) -> int:
         "(windows x stride / rate_hz)",
     ]
     if any("closed_loop" in m for m in report["methods"].values()):
-        notes.append("closed loop (nominal batch city, warnings on): " + ", ".join(
-            f"{n} {m['closed_loop']['per_car_hour']:.2f}/car-h" for n, m in report["methods"].items()))
+        notes.append("closed loop (nominal batch city, warnings on; false-flag episodes / nominal car-hours = rate "
+                     "[exact Poisson 95 %]): " + ", ".join(
+                         f"{n} {c['episodes']}/{c['car_hours']:g} = {c['per_car_hour']:.2f}/car-h "
+                         f"[{c['per_car_hour_95ci'][0]:.2f}, {c['per_car_hour_95ci'][1]:.2f}]"
+                         for n, c in ((n, m["closed_loop"]) for n, m in report["methods"].items())))
     if reference is not None:
         report["comparison"] = benchmark.compare_reports(report, reference)
         report["comparison"]["reference"] = recorded_path(args.compare)
