@@ -284,6 +284,76 @@ def distance_to_polyline(xy: np.ndarray, poly: np.ndarray, closed: bool = True) 
     return np.min(np.linalg.norm(xy[:, None, :] - closest, axis=2), axis=1)
 
 
+class _BoxGrid:
+    """Uniform grid over polygons that answers inside / near queries where a whole cell is certain.
+
+    Per cell: 1 if every point of it is inside some polygon, 0 if none is, 2 if unknown (the cell
+    may touch an edge); and bounds on the distance from any of its points to the nearest edge.
+    Callers run the exact test only on points in unknown cells. The grid extends ``pad`` beyond the polygons' bounding box; points beyond it (or NaN) fall into the
+    outermost ring of cells, whose labels hold for everything outside.
+
+    A point farther than _EPS from every edge gets the geometrically right answer from the float
+    ray casting and distance code (their rounding errors are ~1e-14 m here), so a cell clear of
+    the edges is labelled by testing its centre.
+    """
+
+    _EPS = 1e-7    # m
+
+    def __init__(self, tests, polys, exact_inside, cell: float = 0.05, pad: float = 1.0, spacing: float = 0.01):
+        lo = np.min([t.lo for t in tests], axis=0) - pad
+        hi = np.max([t.hi for t in tests], axis=0) + pad
+        self.nx, self.ny = (int(v) for v in np.ceil((hi - lo) / cell))
+        self.origin, self.inv_cell = lo, 1.0 / cell
+        self.top = np.array([self.nx - 1, self.ny - 1], float)
+        self.strides = np.array([1, self.nx], np.intp)
+        ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny))
+        ix, iy = ix.ravel(), iy.ravel()
+        centre = lo + (np.column_stack([ix, iy]) + 0.5) * cell
+        # half diagonal, grown for a point assigned to a neighbouring cell by rounding
+        r = cell * math.sqrt(0.5) * (1 + 1e-6) + self._EPS
+        # edge distance of the centres from samples every <= spacing along the edges: the true
+        # distance d satisfies dn - spacing / 2 <= d <= dn for the nearest sample's distance dn
+        samples = []
+        for poly in polys:
+            a = np.asarray(poly, float)
+            b = np.roll(a, -1, axis=0)
+            for p, q in zip(a, b):
+                n = int(math.ceil(math.hypot(*(q - p)) / spacing)) + 1
+                samples.append(p + np.linspace(0.0, 1.0, n)[:, None] * (q - p))
+        dn, _ = cKDTree(np.vstack(samples)).query(centre, distance_upper_bound=pad)
+        found = np.isfinite(dn)
+        d_lo = np.where(found, dn - spacing / 2, pad - spacing / 2)
+        d_hi = np.where(found, dn, np.inf)
+        self.inside = np.full(len(centre), 2, np.int8)
+        clear = d_lo > r
+        self.inside[clear] = exact_inside(centre[clear])
+        self.dist_lo = np.maximum(d_lo - r, 0.0)
+        self.dist_hi = d_hi + r
+        ring = (ix == 0) | (iy == 0) | (ix == self.nx - 1) | (iy == self.ny - 1)
+        self.inside[ring] = 0
+        self.dist_lo[ring] = pad - 2 * cell
+        self.dist_hi[ring] = np.inf
+        self._near = {}
+
+    def cells(self, xy: np.ndarray) -> np.ndarray:
+        """Flat cell index of each point [N,2] (the outermost ring for points beyond the grid)."""
+        f = (xy - self.origin) * self.inv_cell
+        np.fmax(f, 0.0, out=f)      # fmax/fmin map NaN to the ring too
+        np.fmin(f, self.top, out=f)
+        return f.astype(np.intp) @ self.strides
+
+    def near_labels(self, margin_m: float) -> np.ndarray:
+        """Per cell 1 / 0 / 2 (unknown) for "within margin_m of or inside a polygon"."""
+        labels = self._near.get(margin_m)
+        if labels is None:
+            labels = np.full(len(self.inside), 2, np.int8)
+            labels[(self.inside == 0) & (self.dist_lo > margin_m + self._EPS)] = 0
+            labels[(self.inside == 1) | (self.dist_hi < margin_m - self._EPS)] = 1
+            if len(self._near) < 16:
+                self._near[margin_m] = labels
+        return labels
+
+
 def _resample(points: np.ndarray, headings: np.ndarray, step: float):
     """Resample a polyline (with unwrapped headings) uniformly in arc length."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
@@ -425,6 +495,7 @@ class CityMap:
         self._box_tests = [(iid, _PolygonTest(it.box)) for iid, it in self.intersections.items()]
         self._zone_tests = [(iid, a.lane_id, _PolygonTest(a.entrance_zone))
                             for iid, it in self.intersections.items() for a in it.approaches]
+        self._box_grid_cache = False
         self._seg_cache = {}
         self._roundabout_trees = []
         for rid, rb in self.roundabouts.items():
@@ -527,15 +598,46 @@ class CityMap:
     def in_intersection_many(self, xy) -> np.ndarray:
         """bool[N]: is each point [N,2] inside any intersection box."""
         xy = np.atleast_2d(np.asarray(xy, float))
+        grid = self._box_grid
+        if grid is None:
+            return self._in_boxes_exact(xy)
+        labels = grid.inside[grid.cells(xy)]
+        return self._resolve(labels, xy, self._in_boxes_exact)
+
+    def near_intersection_many(self, xy, margin_m: float) -> np.ndarray:
+        """bool[N]: inside any intersection box grown by margin_m (m)."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        grid = self._box_grid
+        if grid is None:
+            return self._near_boxes_exact(xy, margin_m)
+        labels = grid.near_labels(margin_m)[grid.cells(xy)]
+        return self._resolve(labels, xy, lambda pts: self._near_boxes_exact(pts, margin_m))
+
+    @staticmethod
+    def _resolve(labels, xy, exact):
+        """bool[N] from grid labels 0 / 1 / 2, the exact test on the points labelled 2 (unknown)."""
+        out = labels == 1
+        unknown = labels == 2
+        if unknown.any():
+            out[unknown] = exact(xy[unknown])
+        return out
+
+    @property
+    def _box_grid(self):
+        """The :class:`_BoxGrid` of the intersection boxes, built on first use (None without boxes)."""
+        if self._box_grid_cache is False:
+            self._box_grid_cache = (_BoxGrid([t for _, t in self._box_tests], [b for _, b, _, _ in self._boxes],
+                                             self._in_boxes_exact) if self._box_tests else None)
+        return self._box_grid_cache
+
+    def _in_boxes_exact(self, xy) -> np.ndarray:
         out = np.zeros(len(xy), bool)
         for _, test in self._box_tests:
             out |= test(xy)
         return out
 
-    def near_intersection_many(self, xy, margin_m: float) -> np.ndarray:
-        """bool[N]: inside any intersection box grown by margin_m (m)."""
-        xy = np.atleast_2d(np.asarray(xy, float))
-        out = self.in_intersection_many(xy)
+    def _near_boxes_exact(self, xy, margin_m: float) -> np.ndarray:
+        out = self._in_boxes_exact(xy)
         for _, box, lo, hi in self._boxes:
             cand = ~out & np.all((xy >= lo - margin_m) & (xy <= hi + margin_m), axis=1)
             if np.any(cand):

@@ -502,18 +502,22 @@ def build_typestore(src_root=None):
     return store
 
 
-def _seq_header(seq: int, t: float, frame_id: bytes) -> bytes:
-    sec = int(math.floor(t))
-    nsec = int(round((t - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return _HDR.pack(seq & 0xFFFFFFFF, sec, nsec) + _U32.pack(len(frame_id)) + frame_id
-
-
 def time_to_ns(t: float) -> int:
     """Seconds (float) -> integer nanoseconds, rounded as the header stamps are."""
     sec = int(math.floor(t))
     return sec * 1_000_000_000 + int(round((t - sec) * 1e9))
+
+
+# A message-data record as rosbags' Writer.write lays it out: u32 header length, the header fields
+# op=0x02, conn=<u32 id>, time=<u32 sec, u32 nsec>, then u32 data length and the data.
+_RECORD_TIME_LEN = struct.Struct("<III")   # time sec, nsec, data length
+
+
+def _record_prefix(conn_id: int) -> bytes:
+    """A connection's message-data record up to the value of its time field."""
+    op, conn, time = b"op=\x02", b"conn=" + _U32.pack(conn_id), b"time="
+    header = _U32.pack(len(op)) + op + _U32.pack(len(conn)) + conn + _U32.pack(len(time) + 8) + time
+    return _U32.pack(len(header) + 8) + header
 
 
 def _roslz4_compatible(data: bytes) -> bytes:
@@ -579,6 +583,8 @@ class BagWriter:
                 self._writer.compressor = _roslz4_compatible
         self._callerid = callerid
         self._conns: dict = {}
+        self._prefix: dict = {}       # connection id -> _record_prefix
+        self._stamped_records: dict = {}   # (topic, msgtype, frame_id, body) -> (connection, struct, frame)
         self._seq: Counter = Counter()
         self._open = False
 
@@ -613,10 +619,51 @@ class BagWriter:
             conn = self._writer.add_connection(topic, msgtype, msgdef=msgdef, md5sum=md5sum,
                                                callerid=self._callerid, latching=int(latching))
             self._conns[key] = conn
+            self._prefix[conn.id] = _record_prefix(conn.id)
         return conn
 
     def write_raw(self, topic: str, msgtype: str, t: float, data: bytes, latching: bool = False) -> None:
-        self._writer.write(self.connection(topic, msgtype, latching), time_to_ns(t), data)
+        conn = self.connection(topic, msgtype, latching)
+        ns = time_to_ns(t)
+        self._append(conn, ns, self._prefix[conn.id] + _RECORD_TIME_LEN.pack(ns // 1_000_000_000,
+                                                                             ns % 1_000_000_000, len(data)) + data)
+
+    def _append(self, conn, ns: int, record: bytes) -> None:
+        """Append a whole message-data record to the open chunk, as ``Writer.write`` does (its
+        index entry, the chunk's time range, a new chunk past the threshold): one write instead of
+        five, the same bytes. Relies on rosbags 0.11's WriteChunk (pinned in requirements.txt)."""
+        writer = self._writer
+        chunk = writer.chunks[-1]
+        data = chunk.data
+        chunk.connections[conn.id].append((ns, data.tell()))
+        if ns < chunk.start:
+            chunk.start = ns
+        if ns > chunk.end:
+            chunk.end = ns
+        data.write(record)
+        if data.tell() > writer.chunk_threshold:
+            writer.write_chunk(chunk)
+
+    def _write_stamped(self, topic: str, msgtype: str, t: float, frame_id: str, body: str, values,
+                       recv_t: float | None = None) -> None:
+        """A message of a std_msgs/Header (seq per topic, stamp ``t``, frame_id) and a fixed-size
+        body (struct format ``body``, little-endian) of ``values``, at bag time recv_t (default t)."""
+        key = (topic, msgtype, frame_id, body)
+        entry = self._stamped_records.get(key)
+        if entry is None:
+            conn = self.connection(topic, msgtype)
+            frame = frame_id.encode()
+            size = _HDR.size + 4 + len(frame) + struct.calcsize("<" + body)
+            prefix = self._prefix[conn.id]
+            entry = (conn, struct.Struct(f"<{len(prefix)}sIIIIIII{len(frame)}s{body}"), prefix, size, frame)
+            self._stamped_records[key] = entry
+        conn, record, prefix, size, frame = entry
+        stamp = time_to_ns(t)
+        ns = stamp if recv_t is None else time_to_ns(recv_t)
+        sec, nsec = divmod(stamp, 1_000_000_000)
+        self._append(conn, ns, record.pack(prefix, ns // 1_000_000_000, ns % 1_000_000_000, size,
+                                           self._next_seq(topic) & 0xFFFFFFFF, sec, nsec, len(frame), frame,
+                                           *values))
 
     def write_message(self, topic: str, t: float, msg, msgtype: str, latching: bool = False) -> None:
         """Serialize a typestore message object and write it."""
@@ -634,9 +681,8 @@ class BagWriter:
         ``recv_t``: bag (receive) time if it differs from the stamp, e.g. to reproduce jitter.
         """
         half = 0.5 * yaw
-        data = _seq_header(self._next_seq(topic), t, frame_id.encode()) + _POSE7.pack(
-            x, y, z, 0.0, 0.0, math.sin(half), math.cos(half))
-        self.write_raw(topic, "geometry_msgs/msg/PoseStamped", t if recv_t is None else recv_t, data)
+        self._write_stamped(topic, "geometry_msgs/msg/PoseStamped", t, frame_id, "7d",
+                            (x, y, z, 0.0, 0.0, math.sin(half), math.cos(half)), recv_t)
 
     def write_poses(self, topic: str, t, poses, frame_id: str = "world") -> None:
         """Many :meth:`write_pose` calls: t [N] s, poses [N, 3] (x, y, yaw)."""
@@ -659,9 +705,8 @@ class BagWriter:
     def write_ackermann(self, topic: str, t: float, steer: float, speed: float, frame_id: str = "base_link",
                         steering_angle_velocity: float = 0.0, acceleration: float = 0.0, jerk: float = 0.0) -> None:
         """ackermann_msgs/AckermannDriveStamped (steer rad, speed m/s)."""
-        data = _seq_header(self._next_seq(topic), t, frame_id.encode()) + struct.pack(
-            "<5f", steer, steering_angle_velocity, speed, acceleration, jerk)
-        self.write_raw(topic, "ackermann_msgs/msg/AckermannDriveStamped", t, data)
+        self._write_stamped(topic, "ackermann_msgs/msg/AckermannDriveStamped", t, frame_id, "5f",
+                            (steer, steering_angle_velocity, speed, acceleration, jerk))
 
 
 def read_messages(bag_path, topic: str) -> list:

@@ -103,6 +103,7 @@ class Mocap:
         self.occluded_until = np.full(self.n, -np.inf)
         self.swap_until = np.full(self.n, -np.inf)
         self.swap_partner = np.arange(self.n)
+        self._identity = np.arange(self.n)
         self._was_visible = np.ones(self.n, bool)
         self._was_unoccluded = np.ones(self.n, bool)
         self._noise_std = np.array([self.params.position_noise_std_m, self.params.position_noise_std_m,
@@ -142,13 +143,15 @@ class Mocap:
         """
         p = self.params
         start = self.rng.random(self.n) < p.dropout_rate_per_s * self.period
-        start &= self._was_visible
-        start &= t >= self.dropout_until   # one sample visible between dropouts
-        if np.count_nonzero(start):
-            lo, hi = p.dropout_duration_s
-            self.dropout_until[start] = t + self.rng.uniform(lo, hi, int(start.sum()))
-            self.counts["dropouts"] += int(start.sum())
         visible = t >= self.dropout_until
+        start &= self._was_visible
+        start &= visible                   # one sample visible between dropouts
+        if start.any():
+            lo, hi = p.dropout_duration_s
+            k = int(np.count_nonzero(start))
+            self.dropout_until[start] = t + self.rng.uniform(lo, hi, k)
+            self.counts["dropouts"] += k
+            visible = t >= self.dropout_until
         self._was_visible = visible
         # body pose + noise, the same arithmetic as body_poses(...) + noise in fewer numpy calls
         rear = np.asarray(rear_axle_poses, float)
@@ -169,16 +172,20 @@ class Mocap:
             u = self.rng.random(self.n)
             # the zones are looked at only for a draw below the highest rate (rarely: cheap per frame)
             start = u < p.occlusion_rate_per_s * self._max_multiplier * self.period
-            start &= self._was_unoccluded & (t >= self.occluded_until)   # seen once between occlusions
-            if np.count_nonzero(start):
+            unoccluded = t >= self.occluded_until
+            start &= self._was_unoccluded
+            start &= unoccluded            # seen once between occlusions
+            if start.any():
                 k = np.flatnonzero(start)
                 start[k] = u[k] < self.occlusion_rates(np.column_stack([body_x[k], body_y[k]])) * self.period
-            if np.count_nonzero(start):
-                lo, hi = p.occlusion_duration_s
-                self.occluded_until[start] = t + self.rng.uniform(lo, hi, int(start.sum()))
-                self.counts["occlusions"] += int(start.sum())
-            self._was_unoccluded = t >= self.occluded_until
-            visible = visible & self._was_unoccluded
+                if start.any():
+                    lo, hi = p.occlusion_duration_s
+                    k = int(np.count_nonzero(start))
+                    self.occluded_until[start] = t + self.rng.uniform(lo, hi, k)
+                    self.counts["occlusions"] += k
+                    unoccluded = t >= self.occluded_until
+            self._was_unoccluded = unoccluded
+            visible = visible & unoccluded
         if p.outlier_rate_per_s > 0:
             hit = np.flatnonzero(self.rng.random(self.n) < p.outlier_rate_per_s * self.period)
             if len(hit):
@@ -187,7 +194,7 @@ class Mocap:
                 poses[hit, 0] += jump * np.cos(angle)
                 poses[hit, 1] += jump * np.sin(angle)
                 self.counts["outliers"] += len(hit)
-        if np.count_nonzero(visible) < self.n:
+        if not visible.all():
             poses[~visible] = np.nan
         if p.swap_rate_per_s > 0 and self.n > 1:
             visible, poses = self._swap(t, body_x, body_y, visible, poses)
@@ -199,20 +206,24 @@ class Mocap:
         computed only for the rare pair whose draw fires."""
         p = self.params
         busy = set()
+        changed = self._swapping
         if self._swapping:
-            ended = np.flatnonzero((self.swap_until <= t) & (self.swap_partner != np.arange(self.n)))
+            ended = np.flatnonzero((self.swap_until <= t) & (self.swap_partner != self._identity))
             busy.update(ended.tolist())              # one frame right between two swaps
             self.swap_partner[ended] = ended
         go = np.flatnonzero(self.rng.random(len(self._pair_i)) < p.swap_rate_per_s * self.period)
-        for a, b in zip(self._pair_i[go].tolist(), self._pair_j[go].tolist()):
-            if (a in busy or b in busy or self.swap_partner[a] != a or self.swap_partner[b] != b
-                    or math.hypot(body_x[a] - body_x[b], body_y[a] - body_y[b]) > p.swap_distance_m):
-                continue
-            self.swap_partner[a], self.swap_partner[b] = b, a
-            self.swap_until[a] = self.swap_until[b] = t + self.rng.uniform(*p.swap_duration_s)
-            self.counts["swaps"] += 1
+        if len(go):
+            for a, b in zip(self._pair_i[go].tolist(), self._pair_j[go].tolist()):
+                if (a in busy or b in busy or self.swap_partner[a] != a or self.swap_partner[b] != b
+                        or math.hypot(body_x[a] - body_x[b], body_y[a] - body_y[b]) > p.swap_distance_m):
+                    continue
+                self.swap_partner[a], self.swap_partner[b] = b, a
+                self.swap_until[a] = self.swap_until[b] = t + self.rng.uniform(*p.swap_duration_s)
+                self.counts["swaps"] += 1
+                changed = True
         perm = self.swap_partner
-        self._swapping = bool(np.any(perm != np.arange(self.n)))
+        if changed:
+            self._swapping = bool((perm != self._identity).any())
         if self._swapping:
             visible, poses = visible[perm], poses[perm]
         return visible, poses

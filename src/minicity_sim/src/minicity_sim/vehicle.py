@@ -125,7 +125,7 @@ class Fleet:
     @property
     def state(self) -> np.ndarray:
         """[N,5] columns x, y, yaw, speed, steer."""
-        return np.vstack([self._pose, self._act]).T.copy()
+        return np.concatenate((self._pose, self._act)).T.copy()
 
     @property
     def poses(self) -> np.ndarray:
@@ -214,6 +214,9 @@ def rectangles_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return ~np.any(separated, axis=1)
 
 
+_PAIRS: dict = {}    # n -> np.triu_indices(n, 1)
+
+
 def colliding_pairs(corners: np.ndarray) -> list:
     """All (i, j), i < j, whose footprints [N,4,2] overlap; a circle broad phase keeps it cheap."""
     n = len(corners)
@@ -221,7 +224,10 @@ def colliding_pairs(corners: np.ndarray) -> list:
         return []
     centre = corners.mean(axis=1)
     radius = np.max(np.linalg.norm(corners - centre[:, None], axis=2), axis=1)
-    i, j = np.triu_indices(n, 1)
+    pairs = _PAIRS.get(n)
+    if pairs is None:
+        pairs = _PAIRS[n] = np.triu_indices(n, 1)
+    i, j = pairs
     near = np.linalg.norm(centre[i] - centre[j], axis=1) <= radius[i] + radius[j]
     i, j = i[near], j[near]
     if len(i) == 0:
