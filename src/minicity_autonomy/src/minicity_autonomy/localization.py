@@ -30,14 +30,17 @@ class MocapLocalization:
 
     def update(self, t: float, x: float, y: float, yaw: float) -> bool:
         """Feed one mocap body pose (s, m, m, rad); non-finite or out-of-order poses are rejected."""
-        if not all(map(math.isfinite, (t, x, y, yaw))) or (self._history and t <= self._history[-1][0]):
+        history = self._history
+        isfinite = math.isfinite
+        if not (isfinite(t) and isfinite(x) and isfinite(y) and isfinite(yaw)) or (history and t <= history[-1][0]):
             self.rejected += 1
             return False
-        bx, by = x - self.body_offset_x * math.cos(yaw), y - self.body_offset_x * math.sin(yaw)
-        if self._history:
+        c, s = math.cos(yaw), math.sin(yaw)
+        bx, by = x - self.body_offset_x * c, y - self.body_offset_x * s
+        if history:
             # a mocap outlier or identity swap; after a gap longer than the timeout the car may be
             # anywhere (carried), so the pose starts afresh
-            t_last, x_last, y_last, _ = self._history[-1]
+            t_last, x_last, y_last, _ = history[-1]
             verdict = gap_rule(t - t_last, math.hypot(bx - x_last, by - y_last), self.timeout, self.timeout,
                                self.max_plausible_speed_mps)
             if verdict == IMPLAUSIBLE:
@@ -45,17 +48,21 @@ class MocapLocalization:
                 self.implausible += 1
                 return False
             if verdict == RESET:      # no speed across the gap
-                self._history.clear()
+                history.clear()
                 self.speed = None
-        self._history.append((t, bx, by, yaw))
-        self._past.append((t, bx, by, yaw))
-        while len(self._past) > 1 and self._past[0][0] < t - self.history_s:
-            self._past.popleft()
-        while len(self._history) > 2 and self._history[1][0] <= t - self.speed_window:
-            self._history.popleft()
-        t0, x0, y0, _ = self._history[0]
+        sample = (t, bx, by, yaw)
+        history.append(sample)
+        past = self._past
+        past.append(sample)
+        oldest = t - self.history_s
+        while len(past) > 1 and past[0][0] < oldest:
+            past.popleft()
+        window_start = t - self.speed_window
+        while len(history) > 2 and history[1][0] <= window_start:
+            history.popleft()
+        t0, x0, y0, _ = history[0]
         if t - t0 >= 0.5 * self.speed_window:
-            d = (bx - x0) * math.cos(yaw) + (by - y0) * math.sin(yaw)   # signed: reverse is negative
+            d = (bx - x0) * c + (by - y0) * s   # signed: reverse is negative
             self.speed = d / (t - t0)
         return True
 

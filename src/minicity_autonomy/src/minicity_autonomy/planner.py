@@ -195,10 +195,7 @@ def polyline_gradient(points: np.ndarray) -> np.ndarray:
 def _unit_left_normals(tangent: np.ndarray) -> np.ndarray:
     """Unit left normals of tangents [N,2] (tangents are overwritten)."""
     tangent /= np.maximum(np.sqrt(tangent[:, 0] * tangent[:, 0] + tangent[:, 1] * tangent[:, 1]), 1e-12)[:, None]
-    out = np.empty_like(tangent)
-    out[:, 0] = -tangent[:, 1]
-    out[:, 1] = tangent[:, 0]
-    return out
+    return tangent[:, ::-1] * (-1.0, 1.0)   # (-ty, tx)
 
 
 def polyline_normals(points: np.ndarray) -> np.ndarray:
@@ -271,8 +268,10 @@ def polyline_curvature(points: np.ndarray) -> np.ndarray:
         return np.zeros(len(points))
     d1 = polyline_gradient(points)
     d2 = polyline_gradient(d1)
-    num = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-    den = np.maximum(np.sqrt(d1[:, 0] * d1[:, 0] + d1[:, 1] * d1[:, 1]) ** 3, 1e-12)
+    cross = d1 * d2[:, ::-1]    # (x' y'', y' x'')
+    sq = d1 * d1
+    num = np.abs(cross[:, 0] - cross[:, 1])
+    den = np.maximum(np.sqrt(sq[:, 0] + sq[:, 1]) ** 3, 1e-12)
     return num / den
 
 
@@ -307,17 +306,21 @@ def extract_lines(detection, min_confidence: float = 0.0) -> dict:
     """
     if detection is None:
         return {}
+    lines = {}
     if isinstance(detection, dict) and "lines" not in detection:
-        items = [{"role": r, "points": p} for r, p in detection.items()]
-        overall = 1.0
-    else:
-        get = (lambda o, k, d=None: o.get(k, d)) if isinstance(detection, dict) else (lambda o, k, d=None: getattr(o, k, d))
-        items = get(detection, "lines", []) or []
-        overall = get(detection, "confidence", 1.0)
-        overall = 1.0 if overall is None else float(overall)
+        # a plain {role: points} mapping: confidence 1 for the detection and each line
+        if 1.0 < min_confidence:
+            return {}
+        for role, pts in detection.items():
+            if role in ROLES and pts is not None:
+                _add_line(lines, role, pts)
+        return lines
+    get = (lambda o, k, d=None: o.get(k, d)) if isinstance(detection, dict) else (lambda o, k, d=None: getattr(o, k, d))
+    items = get(detection, "lines", []) or []
+    overall = get(detection, "confidence", 1.0)
+    overall = 1.0 if overall is None else float(overall)
     if overall < min_confidence:
         return {}
-    lines = {}
     for item in items:
         get = (lambda k, d=None: item.get(k, d)) if isinstance(item, dict) else (lambda k, d=None: getattr(item, k, d))
         role = get("role")
@@ -327,14 +330,28 @@ def extract_lines(detection, min_confidence: float = 0.0) -> dict:
         conf = get("confidence", 1.0)
         if role not in ROLES or pts is None or (conf is not None and float(conf) < min_confidence):
             continue
-        if isinstance(pts, np.ndarray) and pts.dtype != object:
-            if len(pts) >= 2:
-                lines[role] = _as_points(pts).copy()   # already an array: no per-point round trip
-            continue
-        pts = [(p.x, p.y) if hasattr(p, "x") else p for p in pts]
-        if len(pts) >= 2:
-            lines[role] = _as_points(pts)
+        _add_line(lines, role, pts)
     return lines
+
+
+def _add_line(lines: dict, role: str, pts):
+    """``lines[role]`` = the [N,2] points of one detected line, if it has at least 2."""
+    if isinstance(pts, np.ndarray) and pts.dtype != object:
+        if len(pts) >= 2:
+            lines[role] = _as_points(pts).copy()   # already an array: no per-point round trip
+        return
+    pts = [(p.x, p.y) if hasattr(p, "x") else p for p in pts]
+    if len(pts) >= 2:
+        lines[role] = _as_points(pts)
+
+
+def _sorted_by_x(line: np.ndarray) -> tuple:
+    """(x, y, min x, max x) of a line's points in increasing x (detected lines usually are already)."""
+    x = line[:, 0]
+    if len(x) > 1 and not (x[1:] > x[:-1]).all():
+        order = np.argsort(x)
+        return x[order], line[order, 1], x.min(), x.max()
+    return x, line[:, 1], x[0], x[-1]
 
 
 def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) -> np.ndarray:
@@ -350,14 +367,15 @@ def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) ->
         left = lines.get("left")
     right = lines.get("right")
     if left is not None and right is not None:
-        lo = max(left[:, 0].min(), right[:, 0].min())
-        hi = min(left[:, 0].max(), right[:, 0].max())
+        (lx, ly, l_lo, l_hi), (rx, ry, r_lo, r_hi) = _sorted_by_x(left), _sorted_by_x(right)
+        lo = max(l_lo, r_lo)
+        hi = min(l_hi, r_hi)
         if hi - lo >= step:
             xs = np.arange(lo, hi + 1e-9, step)
-            ol, orr = np.argsort(left[:, 0]), np.argsort(right[:, 0])
-            yl = np.interp(xs, left[ol, 0], left[ol, 1])
-            yr = np.interp(xs, right[orr, 0], right[orr, 1])
-            return np.column_stack((xs, 0.5 * (yl + yr)))
+            out = np.empty((len(xs), 2))
+            out[:, 0] = xs
+            out[:, 1] = 0.5 * (np.interp(xs, lx, ly) + np.interp(xs, rx, ry))
+            return out
         # no common forward range: fall back to the longer line
         if np.ptp(left[:, 0]) >= np.ptp(right[:, 0]):
             right = None
@@ -373,8 +391,9 @@ def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) ->
 def to_world(points_bl, pose) -> np.ndarray:
     x, y, yaw = pose[:3]
     c, s = math.cos(yaw), math.sin(yaw)
-    p = np.asarray(points_bl, dtype=float)[:, :2]
-    return np.column_stack((x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]))
+    p = np.asarray(points_bl, dtype=float)
+    # (x + c px - s py, y + s px + c py) for both columns at once
+    return (x, y) + p[:, 0:1] * (c, s) + p[:, 1:2] * (-s, c)
 
 
 def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, lateral_offset_m: float = 0.0,
@@ -392,17 +411,21 @@ def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, latera
     """
     if normals is None:
         normals = polyline_normals(centerline_world)
-    center = centerline_world + 0.5 * lane_width * normals
-    right = centerline_world + (-0.5 * lane_width + lateral_offset_m) * normals
+    n = len(centerline_world)
+    # rows 0..n-1: the centre line (+ half a lane width), rows n..2n-1: the right line
+    offsets = np.array([[[0.5 * lane_width]], [[-0.5 * lane_width + lateral_offset_m]]])
+    lines = (centerline_world + offsets * normals).reshape(2 * n, 2)
+    bl = to_base_link(lines, tuple(pose[:3]))
+    bx, by = bl[:, 0], bl[:, 1]
+    keep = (bx >= view_min) & (np.hypot(bx, by) <= view_max) & (np.abs(np.arctan2(by, bx)) <= fov / 2)
+    keep = keep.reshape(2, n)
+    if skip_mask is not None:
+        keep &= ~np.asarray(skip_mask, bool)
     out = {}
-    for role, line in (("center", center), ("right", right)):
-        bl = to_base_link(line, tuple(pose[:3]))
-        rng = np.hypot(bl[:, 0], bl[:, 1])
-        keep = (bl[:, 0] >= view_min) & (rng <= view_max) & (np.abs(np.arctan2(bl[:, 1], bl[:, 0])) <= fov / 2)
-        if skip_mask is not None:
-            keep &= ~np.asarray(skip_mask, bool)
-        if np.count_nonzero(keep) >= 2:
-            out[role] = bl[keep]
+    for k, role in enumerate(("center", "right")):
+        mask = keep[k]
+        if np.count_nonzero(mask) >= 2:
+            out[role] = bl[k * n:(k + 1) * n][mask]
     return out
 
 
@@ -553,6 +576,11 @@ class Planner:
             self._route_box = np.concatenate(in_box)
             self._route_unlined = np.concatenate(unlined)
             self._route_normals = None
+            # contiguous float copies for np.interp, which would otherwise convert them every call
+            self._route_x = np.ascontiguousarray(self._route_pts[:, 0])
+            self._route_y = np.ascontiguousarray(self._route_pts[:, 1])
+            self._route_box_f = self._route_box.astype(float)
+            self._route_unlined_f = self._route_unlined.astype(float)
         return self._route_pts, self._route_s, self._route_box
 
     def route_normals(self) -> PolylineNormals:
@@ -565,31 +593,35 @@ class Planner:
     def _unlined(self, stations: np.ndarray) -> np.ndarray:
         """Per path station: inside a box or on a roundabout lane (no lines of one lane there)."""
         _, st, _ = self._route_polyline()
-        return np.interp(np.clip(stations, st[0], st[-1]), st, self._route_unlined.astype(float)) > 0.5
+        return np.interp(np.minimum(np.maximum(stations, st[0]), st[-1]), st, self._route_unlined_f) > 0.5
 
     def _map_path(self, s0: float):
-        pts, st, box = self._route_polyline()
+        pts, st, _ = self._route_polyline()
         p = self.params
-        grid = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)
-        grid = np.clip(grid, st[0], st[-1])
-        path = np.column_stack((np.interp(grid, st, pts[:, 0]), np.interp(grid, st, pts[:, 1])))
+        raw = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)
+        grid = np.minimum(np.maximum(raw, st[0]), st[-1])
+        path = np.empty((len(grid), 2))
+        path[:, 0] = np.interp(grid, st, self._route_x)
+        path[:, 1] = np.interp(grid, st, self._route_y)
         # extrapolate before the route start along the first heading (a car just spawned before s=0)
-        before = grid < st[0] + 1e-9
-        if np.any(before) and s0 - p.path_behind < st[0]:
-            h = self.map.lanes[self.route[0]].headings[0]
-            raw = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)[before]
-            path[before] = pts[0] + np.outer(raw - st[0], (math.cos(h), math.sin(h)))
-        in_box = np.interp(grid, st, box.astype(float)) > 0.5
+        if s0 - p.path_behind < st[0]:
+            before = grid < st[0] + 1e-9
+            if before.any():
+                h = self.map.lanes[self.route[0]].headings[0]
+                path[before] = pts[0] + np.outer(raw[before] - st[0], (math.cos(h), math.sin(h)))
+        in_box = np.interp(grid, st, self._route_box_f) > 0.5
         return path, grid, in_box
 
     # ---- speed pieces ------------------------------------------------------------------------
     def _turn_speed(self, path: np.ndarray, stations: np.ndarray, s0: float, desired: float) -> float:
         p = self.params
-        ahead = np.flatnonzero((stations >= s0) & (stations <= s0 + p.curvature_preview))
-        if len(ahead) < 3:
+        # the preview (s0 <= station <= s0 + curvature_preview) is a contiguous run of the
+        # (non-decreasing) stations: find its ends by bisection, curvature of that slice only
+        lo = int(np.searchsorted(stations, s0, side="left"))
+        hi = int(np.searchsorted(stations, s0 + p.curvature_preview, side="right"))
+        if hi - lo < 3:
             return desired
-        # the preview is a contiguous run of the (increasing) stations: curvature of that slice only
-        kappa = float(np.max(polyline_curvature_slice(path, int(ahead[0]), int(ahead[-1]) + 1)))
+        kappa = float(polyline_curvature_slice(path, lo, hi).max())
         if kappa < 1e-6:
             return desired
         return max(min(desired, math.sqrt(p.max_lateral_accel / kappa)), p.min_turn_speed_ratio * desired)
@@ -606,9 +638,14 @@ class Planner:
         if perceived_cars is None or len(perceived_cars) == 0:
             return np.zeros((0, 2))
         given = np.atleast_2d(np.asarray(perceived_cars, dtype=float))
-        cars = np.full((len(given), 3), np.nan)   # x, y, yaw (NaN: the sensor gave no heading)
-        cars[:, :min(given.shape[1], 3)] = given[:, :3]
-        cars = cars[np.all(np.isfinite(cars[:, :2]), axis=1)]
+        if given.shape[1] >= 3:
+            cars = given[:, :3]
+        else:
+            cars = np.full((len(given), 3), np.nan)   # x, y, yaw (NaN: the sensor gave no heading)
+            cars[:, :given.shape[1]] = given
+        finite = np.isfinite(cars[:, 0]) & np.isfinite(cars[:, 1])
+        if not finite.all():
+            cars = cars[finite]
         rng = np.hypot(cars[:, 0], cars[:, 1])
         bearing = np.abs(np.arctan2(cars[:, 1], cars[:, 0]))
         return cars[(rng <= self.params.sensor_range) & (bearing <= self.params.sensor_fov / 2)]
@@ -617,11 +654,13 @@ class Planner:
         p = self.params
         if len(cars_bl) == 0:
             return math.inf
-        station, lateral = project_on_polyline(cars_bl, path_bl)
-        own_station, _ = project_on_polyline(np.zeros((1, 2)), path_bl)
-        along = station - own_station[0]
-        ahead = (along > 0) & (np.abs(lateral) <= p.corridor_half_width) & (cars_bl[:, 0] > 0)
-        if not np.any(ahead):
+        # the cars and, in the last row, this car (the origin) in one projection
+        points = np.zeros((len(cars_bl) + 1, 2))
+        points[:-1] = cars_bl[:, :2]
+        station, lateral = project_on_polyline(points, path_bl)
+        along = station[:-1] - station[-1]
+        ahead = (along > 0) & (np.abs(lateral[:-1]) <= p.corridor_half_width) & (cars_bl[:, 0] > 0)
+        if not ahead.any():
             return math.inf
         gap = float(np.min(along[ahead])) - p.car_length
         # stop within the gap, never closer than min_gap; time gap softens the approach
@@ -785,11 +824,13 @@ class Planner:
         holds at the stop line, fail safe).
         """
         p = self.params
-        if (pose is None or len(pose) < 3 or not all(math.isfinite(float(v)) for v in pose[:3])
-                or (pose_stamp is not None and not (0.0 <= t - pose_stamp <= p.localization_timeout))):
+        finite = False
+        if pose is not None and len(pose) >= 3:
+            x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
+            finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)
+        if not finite or (pose_stamp is not None and not (0.0 <= t - pose_stamp <= p.localization_timeout)):
             return PlanOutput(None, 0.0, LOCALIZATION, route=list(self.route),
                               destinations_reached=len(self.mission.reached) if self.mission is not None else 0)
-        x, y, yaw = (float(v) for v in pose[:3])
         s, d = self._localize(x, y, yaw)
         if not self.route:
             return PlanOutput(None, 0.0, NO_ROUTE,
@@ -805,23 +846,29 @@ class Planner:
         # arm (there the camera's lines lead into the exits: measured up to 16 cm off the route)
         correction, used = 0.0, False
         unlined = self._unlined(stations)
+        any_unlined = bool(unlined.any())
         if lane_detection is not None and iid_here is None and lane.roundabout_id is None and p.detection_weight > 0:
             lines = extract_lines(lane_detection, p.detection_min_confidence)
             center_bl = centerline_from_lines(lines, self.map.lane_width)
             if center_bl is not None and len(center_bl) >= 2:
                 center_w = to_world(center_bl, (x, y, yaw))
                 st_c, lat_c = project_on_polyline(center_w, path)
-                valid = ~np.interp(st_c, stations - stations[0], unlined.astype(float)).astype(bool)
-                if np.any(valid):
+                if any_unlined:
+                    valid = ~np.interp(st_c, stations - stations[0], unlined.astype(float)).astype(bool)
+                else:   # the interpolated mask is 0 everywhere, NaN at a NaN station
+                    valid = ~np.isnan(st_c)
+                if valid.any():
                     correction = _median(lat_c[valid]) * p.detection_weight
                     used = True
         if used and correction != 0.0:
-            fade = np.ones(len(path))
-            if np.any(unlined):
+            if any_unlined:
+                fade = np.ones(len(path))
                 entry = stations[np.argmax(unlined)]
                 beyond = stations >= entry
                 fade[beyond] = np.clip(1.0 - (stations[beyond] - entry) / max(p.intersection_fade, 1e-6), 0.0, 1.0)
-            path = offset_polyline(path, correction * fade)
+                path = offset_polyline(path, correction * fade)
+            else:
+                path = offset_polyline(path, correction)
 
         # speed
         desired = p.desired_speed

@@ -36,7 +36,8 @@ def to_base_link(points, pose) -> np.ndarray:
     x, y, yaw = pose
     c, s = math.cos(yaw), math.sin(yaw)
     d = np.asarray(points, dtype=float) - (x, y)
-    return np.column_stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]))
+    # column-wise (c dx + s dy, c dy - s dx): the same products and sums, two array operations
+    return d * (c, c) + d[:, ::-1] * (s, -s)
 
 
 def lookahead_point(path_bl: np.ndarray, lookahead: float) -> np.ndarray:
@@ -47,8 +48,9 @@ def lookahead_point(path_bl: np.ndarray, lookahead: float) -> np.ndarray:
     """
     if len(path_bl) == 1:
         return path_bl[0]
-    dist = np.hypot(path_bl[:, 0], path_bl[:, 1])
-    start = int(np.argmin(dist))
+    dist_arr = np.hypot(path_bl[:, 0], path_bl[:, 1])
+    start = int(dist_arr.argmin())
+    dist = dist_arr.tolist()    # the walk compares single values: Python floats are cheaper to index
     for i in range(start, len(path_bl) - 1):
         if dist[i + 1] >= lookahead:
             p, q = path_bl[i], path_bl[i + 1]
