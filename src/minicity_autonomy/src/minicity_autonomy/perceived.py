@@ -32,8 +32,11 @@ class PerceivedCars:
             return False
         x, y, yaw = (float(v) for v in sensor_pose[:3])
         c, s = math.cos(yaw), math.sin(yaw)
-        self._world = np.column_stack([x + c * cars[:, 0] - s * cars[:, 1], y + s * cars[:, 0] + c * cars[:, 1],
-                                       yaw + cars[:, 2]])
+        world = np.empty((len(cars), 3))
+        world[:, 0] = x + c * cars[:, 0] - s * cars[:, 1]
+        world[:, 1] = y + s * cars[:, 0] + c * cars[:, 1]
+        world[:, 2] = yaw + cars[:, 2]
+        self._world = world
         self.stamp = float(stamp)
         return True
 
@@ -43,6 +46,10 @@ class PerceivedCars:
             return np.zeros((0, 3))
         x, y, yaw = (float(v) for v in pose[:3])
         c, s = math.cos(yaw), math.sin(yaw)
-        dx, dy = self._world[:, 0] - x, self._world[:, 1] - y
-        rel_yaw = (self._world[:, 2] - yaw + math.pi) % (2 * math.pi) - math.pi
-        return np.column_stack([c * dx + s * dy, -s * dx + c * dy, rel_yaw])
+        world = self._world
+        dx, dy = world[:, 0] - x, world[:, 1] - y
+        out = np.empty((len(world), 3))
+        out[:, 0] = c * dx + s * dy
+        out[:, 1] = -s * dx + c * dy
+        out[:, 2] = (world[:, 2] - yaw + math.pi) % (2 * math.pi) - math.pi
+        return out

@@ -33,6 +33,11 @@ from minicity_common.geometry import to_base_link, wrap_angle
 from minicity_common.params import ParameterError, load_params_yaml
 from minicity_common.traffic_light import GREEN, YELLOW
 
+try:   # np.interp's compiled core: for real data np.interp only adds Python-level checks to it
+    from numpy._core.multiarray import interp as _interp       # numpy >= 2
+except ImportError:
+    from numpy.core.multiarray import interp as _interp        # numpy < 2
+
 DEFAULT_PLANNER_PATH = CONFIG_DIR / "planner.yaml"
 ROLES = ("left", "right", "center")
 
@@ -192,10 +197,13 @@ def polyline_gradient(points: np.ndarray) -> np.ndarray:
     return out
 
 
+_FLIP = np.array((-1.0, 1.0))
+
+
 def _unit_left_normals(tangent: np.ndarray) -> np.ndarray:
     """Unit left normals of tangents [N,2] (tangents are overwritten)."""
     tangent /= np.maximum(np.sqrt(tangent[:, 0] * tangent[:, 0] + tangent[:, 1] * tangent[:, 1]), 1e-12)[:, None]
-    return tangent[:, ::-1] * (-1.0, 1.0)   # (-ty, tx)
+    return tangent[:, ::-1] * _FLIP   # (-ty, tx)
 
 
 def polyline_normals(points: np.ndarray) -> np.ndarray:
@@ -241,15 +249,25 @@ def project_on_polyline(points: np.ndarray, polyline: np.ndarray) -> tuple:
     seg_len = np.maximum(np.sqrt(abx * abx + aby * aby), 1e-12)
     px, py = points[:, 0:1], points[:, 1:2]
     rx, ry = px - ax, py - ay  # [K,S]
-    u = np.minimum(np.maximum((rx * abx + ry * aby) / seg_len**2, 0.0), 1.0)
-    dx, dy = px - (ax + u * abx), py - (ay + u * aby)
-    i = np.argmin(np.sqrt(dx * dx + dy * dy), axis=1)
+    u = (rx * abx + ry * aby) / seg_len**2
+    # in place from here: the same operations in the same order, fewer temporaries
+    np.maximum(u, 0.0, out=u)
+    np.minimum(u, 1.0, out=u)
+    dx = u * abx
+    dx += ax
+    np.subtract(px, dx, out=dx)
+    dy = u * aby
+    dy += ay
+    np.subtract(py, dy, out=dy)
+    dx *= dx
+    dy *= dy
+    dx += dy
+    i = np.sqrt(dx, out=dx).argmin(axis=1)
     k = np.arange(len(points))
     sl = seg_len[i]
-    tx, ty = abx[i] / sl, aby[i] / sl
-    cum = np.concatenate(([0.0], np.cumsum(seg_len)))
+    cum = np.concatenate(([0.0], seg_len.cumsum()))
     station = cum[i] + u[k, i] * sl
-    lateral = tx * ry[k, i] - ty * rx[k, i]
+    lateral = abx[i] / sl * ry[k, i] - aby[i] / sl * rx[k, i]
     return station, lateral
 
 
@@ -259,7 +277,7 @@ def resample_polyline(points: np.ndarray, step: float) -> np.ndarray:
     if s[-1] < 1e-9:
         return points[:1].copy()
     grid = np.arange(0.0, s[-1] + 1e-9, step)
-    return np.column_stack((np.interp(grid, s, points[:, 0]), np.interp(grid, s, points[:, 1])))
+    return np.column_stack((_interp(grid, s, points[:, 0]), _interp(grid, s, points[:, 1])))
 
 
 def polyline_curvature(points: np.ndarray) -> np.ndarray:
@@ -374,7 +392,7 @@ def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) ->
             xs = np.arange(lo, hi + 1e-9, step)
             out = np.empty((len(xs), 2))
             out[:, 0] = xs
-            out[:, 1] = 0.5 * (np.interp(xs, lx, ly) + np.interp(xs, rx, ry))
+            out[:, 1] = 0.5 * (_interp(xs, lx, ly) + _interp(xs, rx, ry))
             return out
         # no common forward range: fall back to the longer line
         if np.ptp(left[:, 0]) >= np.ptp(right[:, 0]):
@@ -391,9 +409,13 @@ def centerline_from_lines(lines: dict, lane_width: float, step: float = 0.05) ->
 def to_world(points_bl, pose) -> np.ndarray:
     x, y, yaw = pose[:3]
     c, s = math.cos(yaw), math.sin(yaw)
+    k = np.array((x, y, c, s, -s, c))   # one conversion for the three row constants
     p = np.asarray(points_bl, dtype=float)
     # (x + c px - s py, y + s px + c py) for both columns at once
-    return (x, y) + p[:, 0:1] * (c, s) + p[:, 1:2] * (-s, c)
+    out = p[:, 0:1] * k[2:4]
+    out += k[0:2]
+    out += p[:, 1:2] * k[4:6]
+    return out
 
 
 def map_lane_lines(centerline_world: np.ndarray, pose, lane_width: float, lateral_offset_m: float = 0.0,
@@ -576,7 +598,7 @@ class Planner:
             self._route_box = np.concatenate(in_box)
             self._route_unlined = np.concatenate(unlined)
             self._route_normals = None
-            # contiguous float copies for np.interp, which would otherwise convert them every call
+            # contiguous float copies for interp, which would otherwise convert them every call
             self._route_x = np.ascontiguousarray(self._route_pts[:, 0])
             self._route_y = np.ascontiguousarray(self._route_pts[:, 1])
             self._route_box_f = self._route_box.astype(float)
@@ -593,7 +615,7 @@ class Planner:
     def _unlined(self, stations: np.ndarray) -> np.ndarray:
         """Per path station: inside a box or on a roundabout lane (no lines of one lane there)."""
         _, st, _ = self._route_polyline()
-        return np.interp(np.minimum(np.maximum(stations, st[0]), st[-1]), st, self._route_unlined_f) > 0.5
+        return _interp(np.minimum(np.maximum(stations, st[0]), st[-1]), st, self._route_unlined_f) > 0.5
 
     def _map_path(self, s0: float):
         pts, st, _ = self._route_polyline()
@@ -601,15 +623,15 @@ class Planner:
         raw = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)
         grid = np.minimum(np.maximum(raw, st[0]), st[-1])
         path = np.empty((len(grid), 2))
-        path[:, 0] = np.interp(grid, st, self._route_x)
-        path[:, 1] = np.interp(grid, st, self._route_y)
+        path[:, 0] = _interp(grid, st, self._route_x)
+        path[:, 1] = _interp(grid, st, self._route_y)
         # extrapolate before the route start along the first heading (a car just spawned before s=0)
         if s0 - p.path_behind < st[0]:
             before = grid < st[0] + 1e-9
             if before.any():
                 h = self.map.lanes[self.route[0]].headings[0]
                 path[before] = pts[0] + np.outer(raw[before] - st[0], (math.cos(h), math.sin(h)))
-        in_box = np.interp(grid, st, self._route_box_f) > 0.5
+        in_box = _interp(grid, st, self._route_box_f) > 0.5
         return path, grid, in_box
 
     # ---- speed pieces ------------------------------------------------------------------------
@@ -617,8 +639,8 @@ class Planner:
         p = self.params
         # the preview (s0 <= station <= s0 + curvature_preview) is a contiguous run of the
         # (non-decreasing) stations: find its ends by bisection, curvature of that slice only
-        lo = int(np.searchsorted(stations, s0, side="left"))
-        hi = int(np.searchsorted(stations, s0 + p.curvature_preview, side="right"))
+        lo = int(stations.searchsorted(s0, side="left"))
+        hi = int(stations.searchsorted(s0 + p.curvature_preview, side="right"))
         if hi - lo < 3:
             return desired
         kappa = float(polyline_curvature_slice(path, lo, hi).max())
@@ -845,7 +867,8 @@ class Planner:
         # lane: inside a box (no paint) and on a roundabout, whose ring splits and merges at every
         # arm (there the camera's lines lead into the exits: measured up to 16 cm off the route)
         correction, used = 0.0, False
-        unlined = self._unlined(stations)
+        # the path stations are already clipped to the route, as _unlined would clip them
+        unlined = _interp(stations, self._route_s, self._route_unlined_f) > 0.5
         any_unlined = bool(unlined.any())
         if lane_detection is not None and iid_here is None and lane.roundabout_id is None and p.detection_weight > 0:
             lines = extract_lines(lane_detection, p.detection_min_confidence)
@@ -854,7 +877,7 @@ class Planner:
                 center_w = to_world(center_bl, (x, y, yaw))
                 st_c, lat_c = project_on_polyline(center_w, path)
                 if any_unlined:
-                    valid = ~np.interp(st_c, stations - stations[0], unlined.astype(float)).astype(bool)
+                    valid = ~_interp(st_c, stations - stations[0], unlined.astype(float)).astype(bool)
                 else:   # the interpolated mask is 0 everywhere, NaN at a NaN station
                     valid = ~np.isnan(st_c)
                 if valid.any():
@@ -862,10 +885,11 @@ class Planner:
                     used = True
         if used and correction != 0.0:
             if any_unlined:
-                fade = np.ones(len(path))
-                entry = stations[np.argmax(unlined)]
-                beyond = stations >= entry
-                fade[beyond] = np.clip(1.0 - (stations[beyond] - entry) / max(p.intersection_fade, 1e-6), 0.0, 1.0)
+                # 1 before the first unlined station, fading to 0 over intersection_fade beyond it
+                # (before it the ramp is > 1: clipped to exactly 1)
+                entry = stations[unlined.argmax()]
+                fade = 1.0 - (stations - entry) / max(p.intersection_fade, 1e-6)
+                np.minimum(np.maximum(fade, 0.0, out=fade), 1.0, out=fade)
                 path = offset_polyline(path, correction * fade)
             else:
                 path = offset_polyline(path, correction)
@@ -916,7 +940,7 @@ class Planner:
         if (p.collision_avoidance and p.perception_timeout > 0 and perception_stamp is not None
                 and not t - perception_stamp <= p.perception_timeout):
             speed, reason = 0.0, PERCEPTION
-        elif p.collision_avoidance:
+        elif p.collision_avoidance and len(cars_bl):   # no car in view: nothing to follow
             v_follow = self._follow_speed(to_base_link(path, (x, y, yaw)), cars_bl, measured_speed or speed)
             if v_follow < speed:
                 speed, reason = v_follow, CAR_AHEAD
@@ -1029,7 +1053,16 @@ class Planner:
     def _remember_seen(self, t: float, cars_bl: np.ndarray, pose):
         """Keep the world positions of the perceived cars over the last ``standing_time``."""
         keep = t - self.params.standing_time - 0.5
-        self._seen = [(ts, xy) for ts, xy in self._seen if ts >= keep and ts < t]
+        seen = self._seen
+        if seen and seen[-1][0] < t:
+            # the stamps are increasing (each call keeps only older ones, then appends t): drop the
+            # too old ones from the front
+            n = 0
+            while n < len(seen) and not seen[n][0] >= keep:
+                n += 1
+            del seen[:n]
+        else:
+            self._seen = [(ts, xy) for ts, xy in seen if ts >= keep and ts < t]
         self._seen.append((t, to_world(cars_bl, pose) if len(cars_bl) else np.zeros((0, 2))))
 
     def _standing(self, t: float, xy) -> bool:

@@ -35,9 +35,12 @@ def to_base_link(points, pose) -> np.ndarray:
     """World points [N,2] -> base_link of a car at pose (x, y, yaw)."""
     x, y, yaw = pose
     c, s = math.cos(yaw), math.sin(yaw)
-    d = np.asarray(points, dtype=float) - (x, y)
+    k = np.array((x, y, c, c, s, -s))   # one conversion for the three row constants
+    d = np.asarray(points, dtype=float) - k[0:2]
     # column-wise (c dx + s dy, c dy - s dx): the same products and sums, two array operations
-    return d * (c, c) + d[:, ::-1] * (s, -s)
+    out = d * k[2:4]
+    out += d[:, ::-1] * k[4:6]
+    return out
 
 
 def lookahead_point(path_bl: np.ndarray, lookahead: float) -> np.ndarray:
