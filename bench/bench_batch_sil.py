@@ -8,8 +8,9 @@ Workloads (``bench/seeded_sil_run.py``, each in a process of its own, one after 
   every intersection computer with the deployed CfC online, warnings on).
 
 Each runs on this tree and on ``REFERENCE_REV`` (``git archive`` into a temporary directory, its
-packages first on ``PYTHONPATH``). Speed is car-seconds simulated per CPU second of the process
-(x real time per busy core; start-up apart), so a loaded machine changes it little. The outputs
+packages first on ``PYTHONPATH``), ``REPEATS`` times each, interleaved, the best run of each
+counted. Speed is car-seconds simulated per CPU second of the process (x real time per busy core;
+start-up apart), so a loaded machine changes it little. The outputs
 of the two revisions are compared (``bench/sil_equivalence.py``: the same poses to 1e-6). The
 last rows are a cProfile of this tree's ``generate`` run, by component (share of the run's time).
 """
@@ -25,6 +26,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 REFERENCE_REV = "4c76708"       # the batch SIL before the single composition and its speed-up
 SIM_S = {"generate": 300.0, "closed_loop": 300.0}
+REPEATS = 2                     # runs of each revision, interleaved
 TARGET = 5.0                    # x the reference's speed per busy core
 
 # cProfile functions -> components, by the first matching (path part, function name or "") rule
@@ -50,6 +52,7 @@ def _tree(rev: str, into: Path) -> Path:
     if archive.returncode != 0:
         raise RuntimeError(f"bench_batch_sil: revision {rev} is not in this clone's history "
                            f"(git archive failed); fetch it or change REFERENCE_REV")
+    into.mkdir(parents=True, exist_ok=True)
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive.stdout, check=True)
     return into
 
@@ -102,8 +105,12 @@ def bench() -> list:
         tmp = Path(tmp)
         ref_tree = _tree(REFERENCE_REV, tmp / "reference")
         for kind in ("generate", "closed_loop"):
-            ref = _run(kind, tmp / f"ref_{kind}", ref_tree)
-            new = _run(kind, tmp / f"new_{kind}")
+            # interleaved repeats, the best of each: a neighbour's load only ever adds CPU time
+            refs, news = [], []
+            for k in range(REPEATS):
+                refs.append(_run(kind, tmp / f"ref_{kind}_{k}", ref_tree))
+                news.append(_run(kind, tmp / f"new_{kind}_{k}"))
+            ref, new = min(refs, key=lambda r: r["cpu_s"]), min(news, key=lambda r: r["cpu_s"])
             ref_x, new_x = ref["car_s"] / ref["cpu_s"], new["car_s"] / new["cpu_s"]
             what = ("city traffic, 8 cars, 5-min run, bag written" if kind == "generate"
                     else "closed-loop batch city, 4 nominal cars, CfC online at 3 intersections")

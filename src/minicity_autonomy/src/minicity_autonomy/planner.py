@@ -29,7 +29,7 @@ import numpy as np
 
 from minicity_autonomy.package_paths import CONFIG_DIR
 from minicity_autonomy.missions import MISSION_KINDS, LaneRouter, Mission
-from minicity_common.geometry import to_base_link, wrap_angle
+from minicity_common.geometry import clamped_segment_residuals, to_base_link, wrap_angle
 from minicity_common.params import ParameterError, load_params_yaml
 from minicity_common.traffic_light import GREEN, YELLOW
 
@@ -250,19 +250,8 @@ def project_on_polyline(points: np.ndarray, polyline: np.ndarray) -> tuple:
     px, py = points[:, 0:1], points[:, 1:2]
     rx, ry = px - ax, py - ay  # [K,S]
     u = (rx * abx + ry * aby) / seg_len**2
-    # in place from here: the same operations in the same order, fewer temporaries
-    np.maximum(u, 0.0, out=u)
-    np.minimum(u, 1.0, out=u)
-    dx = u * abx
-    dx += ax
-    np.subtract(px, dx, out=dx)
-    dy = u * aby
-    dy += ay
-    np.subtract(py, dy, out=dy)
-    dx *= dx
-    dy *= dy
-    dx += dy
-    i = np.sqrt(dx, out=dx).argmin(axis=1)
+    d2 = clamped_segment_residuals(px, py, ax, ay, abx, aby, u)
+    i = np.sqrt(d2, out=d2).argmin(axis=1)
     k = np.arange(len(points))
     sl = seg_len[i]
     cum = np.concatenate(([0.0], seg_len.cumsum()))

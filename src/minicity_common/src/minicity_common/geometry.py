@@ -73,3 +73,21 @@ def lookahead_point(path_bl: np.ndarray, lookahead: float) -> np.ndarray:
     b, c = 2 * q @ d / norm, q @ q - lookahead**2
     u = (-b + math.sqrt(max(b * b - 4 * c, 0.0))) / 2
     return q + max(u, 0.0) * d / norm
+
+
+def clamped_segment_residuals(px, py, ax, ay, abx, aby, u, lo=0.0, hi=1.0):
+    """Squared distances of points (px, py) to ``a + u ab`` on segments, after clamping the
+    projection parameters ``u`` to [lo, hi] in place (arrays broadcast; ``lo``/``hi`` scalars or
+    arrays of u's shape). Written out in place: on tiny arrays numpy's call overhead is the cost."""
+    np.maximum(u, lo, out=u)
+    np.minimum(u, hi, out=u)
+    dx = u * abx
+    dx += ax
+    np.subtract(px, dx, out=dx)
+    dy = u * aby
+    dy += ay
+    np.subtract(py, dy, out=dy)
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return dx

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from minicity_common.geometry import wrap_angle
+from minicity_common.geometry import clamped_segment_residuals, wrap_angle
 from minicity_common.params import read_yaml_mapping
 
 MAPS_DIR = Path(__file__).resolve().parents[2] / "config" / "maps"
@@ -515,36 +515,47 @@ class CityMap:
 
     # ---- lane-relative coordinates ------------------------------------------------------------
     def _segments(self, lane: Lane):
-        """Cached per-lane segment arrays (ax, ay, abx, aby, |ab|^2) for :meth:`_project`."""
+        """Cached per-lane segment arrays for :meth:`_project`: ax, ay, abx, aby, |ab|^2 [M], zeros and
+        ones [M] (the clip bounds), and the same numbers plus the stations as lists for scalar use."""
         seg = self._seg_cache.get(lane.id)
-        if seg is None or seg[0] is not lane.centerline:
+        if seg is None or seg[0] is not lane.centerline or seg[1] is not lane.s:
             p = lane.centerline
             ab = np.diff(p, axis=0)
             seg_len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-            seg = (p, np.ascontiguousarray(p[:-1, 0]), np.ascontiguousarray(p[:-1, 1]),
-                   np.ascontiguousarray(ab[:, 0]), np.ascontiguousarray(ab[:, 1]), seg_len2)
+            arrays = (np.ascontiguousarray(p[:-1, 0]), np.ascontiguousarray(p[:-1, 1]),
+                      np.ascontiguousarray(ab[:, 0]), np.ascontiguousarray(ab[:, 1]), seg_len2)
+            seg = ((p, lane.s) + arrays + (np.zeros(len(ab)), np.ones(len(ab)))
+                   + tuple(a.tolist() for a in arrays) + (np.asarray(lane.s, float).tolist(),))
             self._seg_cache[lane.id] = seg
         return seg
 
     def _project(self, lane: Lane, x, y):
         """Project a point on a lane's polyline: (s, d, segment index)."""
-        _, ax, ay, abx, aby, seg_len2 = self._segments(lane)
+        (_, _, ax, ay, abx, aby, seg_len2, zeros, ones,
+         ax_l, ay_l, abx_l, aby_l, len2_l, stations) = self._segments(lane)
         x, y = float(x), float(y)
-        rx, ry = x - ax, y - ay
-        t = np.minimum(np.maximum((rx * abx + ry * aby) / seg_len2, 0.0), 1.0)
-        dx, dy = x - (ax + t * abx), y - (ay + t * aby)
-        i = int(np.argmin(dx * dx + dy * dy))
-        seg_len = math.sqrt(seg_len2[i])
-        tx, ty = abx[i] / seg_len, aby[i] / seg_len
-        rx, ry = x - ax[i], y - ay[i]
+        # elementwise the same IEEE operations as t = clip((r . ab) / |ab|^2, 0, 1) and
+        # |(x, y) - (a + t ab)|^2, with fewer and cheaper numpy calls (0-d and array operands,
+        # in place); the scalar tail uses the same numbers as Python floats
+        xa, ya = np.array(x), np.array(y)
+        t = xa - ax
+        ry = ya - ay
+        t *= abx
+        ry *= aby
+        t += ry
+        t /= seg_len2
+        i = int(clamped_segment_residuals(xa, ya, ax, ay, abx, aby, t, zeros, ones).argmin())
+        seg_len = math.sqrt(len2_l[i])
+        tx, ty = abx_l[i] / seg_len, aby_l[i] / seg_len
+        rx, ry = x - ax_l[i], y - ay_l[i]
         along = rx * tx + ry * ty
         # beyond the ends, extrapolate along the end tangent so s stays continuous
         if i == 0 and along < 0:
             s = along
-        elif i == len(abx) - 1 and along > seg_len:
-            s = lane.s[i] + along
+        elif i == len(abx_l) - 1 and along > seg_len:
+            s = stations[i] + along
         else:
-            s = lane.s[i] + t[i] * seg_len
+            s = stations[i] + float(t[i]) * seg_len
         d = tx * ry - ty * rx
         return float(s), float(d), i
 

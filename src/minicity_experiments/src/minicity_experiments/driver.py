@@ -219,8 +219,11 @@ class FleetDriver:
     def on_mocap(self, t: float, visible, body_poses):
         """One delivered motion-capture frame: every visible car gets its (noisy) body pose stamped
         ``t``, the frame's capture stamp (``MocapSample.stamp``)."""
-        for j in np.flatnonzero(visible):
-            self.drivers[j].car.on_pose(t, *body_poses[j])
+        rows = np.asarray(body_poses, float).tolist()    # Python floats: the same values, cheaper arithmetic
+        drivers = self.drivers
+        for j in np.asarray(visible).nonzero()[0].tolist():
+            x, y, yaw = rows[j]
+            drivers[j].car.on_pose(t, x, y, yaw)
 
     def _sense(self, world):
         if self._own_mocap:

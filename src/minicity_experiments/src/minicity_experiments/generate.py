@@ -301,8 +301,7 @@ def _run(session, spec, params, bag, pose_topics, epoch, frame_id, cars, names, 
 
 def _write_commands(bag, topics, t, outputs):
     """The mux outputs of one control tick, at bag time ``t``."""
-    for topic, out in zip(topics, outputs):
-        bag.write_ackermann(topic, t, float(out.steering_angle), float(out.speed))
+    bag.write_ackermann_frame(topics, t, [(float(out.steering_angle), float(out.speed)) for out in outputs])
 
 
 class _Handovers:
@@ -353,15 +352,19 @@ class _Handovers:
         """Distance driven, then the off-road and stuck timers, at one control tick."""
         w, p = self.world, self.params
         xy = w.poses[:, :2]
-        step = np.hypot(*(xy - self.last_xy).T)
+        step = np.hypot(*(xy - self.last_xy).T).tolist()
+        pending = self.pending_place.tolist()
         for j in range(w.n):
-            if not self.pending_place[j]:
-                self.cars[j]["distance_m"] += float(step[j])
+            if not pending[j]:
+                self.cars[j]["distance_m"] += step[j]
         self.last_xy[:] = xy
+        # all cars' progress at once: the loop moves only car j's own anchor, after using it
+        progress = np.hypot(*(xy - self.anchor).T).tolist()
+        off_road = w.off_road.tolist()
         for j in range(w.n):
-            if self.pending_place[j]:
+            if pending[j]:
                 continue
-            if w.off_road[j]:
+            if off_road[j]:
                 if math.isnan(self.off_since[j]):
                     self.off_since[j] = t
                 elif t - self.off_since[j] >= p.off_road_handover_s:
@@ -369,7 +372,7 @@ class _Handovers:
                     continue
             else:
                 self.off_since[j] = np.nan
-            if np.hypot(*(xy[j] - self.anchor[j])) >= p.stuck_min_progress_m:
+            if progress[j] >= p.stuck_min_progress_m:
                 self.anchor[j], self.anchor_t[j] = xy[j], t
             elif t - self.anchor_t[j] >= p.stuck_timeout_s:
                 self._hand_over(j, t, "stuck")
@@ -470,9 +473,11 @@ def _simulate_city(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dic
 
 def _write_poses(bag, topics, epoch, sample, delivered_t, frame_id, cars):
     """A delivered mocap frame's visible poses: header stamp the capture, record time the delivery."""
-    for j in np.flatnonzero(sample.visible):
-        x, y, yaw = sample.poses[j]
-        bag.write_pose(topics[j], epoch + sample.stamp, x, y, yaw, frame_id, recv_t=epoch + delivered_t)
+    seen = sample.visible.nonzero()[0].tolist()
+    rows = sample.poses.tolist()
+    bag.write_pose_frame([topics[j] for j in seen], epoch + sample.stamp, [rows[j] for j in seen], frame_id,
+                         recv_t=epoch + delivered_t)
+    for j in seen:
         cars[j]["pose_messages"] += 1
 
 

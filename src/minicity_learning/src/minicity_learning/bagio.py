@@ -644,10 +644,8 @@ class BagWriter:
         if data.tell() > writer.chunk_threshold:
             writer.write_chunk(chunk)
 
-    def _write_stamped(self, topic: str, msgtype: str, t: float, frame_id: str, body: str, values,
-                       recv_t: float | None = None) -> None:
-        """A message of a std_msgs/Header (seq per topic, stamp ``t``, frame_id) and a fixed-size
-        body (struct format ``body``, little-endian) of ``values``, at bag time recv_t (default t)."""
+    def _stamped_record(self, topic: str, msgtype: str, frame_id: str, body: str):
+        """(connection, record struct, prefix, data size, frame bytes) of a stamped message type."""
         key = (topic, msgtype, frame_id, body)
         entry = self._stamped_records.get(key)
         if entry is None:
@@ -657,13 +655,29 @@ class BagWriter:
             prefix = self._prefix[conn.id]
             entry = (conn, struct.Struct(f"<{len(prefix)}sIIIIIII{len(frame)}s{body}"), prefix, size, frame)
             self._stamped_records[key] = entry
-        conn, record, prefix, size, frame = entry
+        return entry
+
+    def _write_stamped(self, topic: str, msgtype: str, t: float, frame_id: str, body: str, values,
+                       recv_t: float | None = None) -> None:
+        """A message of a std_msgs/Header (seq per topic, stamp ``t``, frame_id) and a fixed-size
+        body (struct format ``body``, little-endian) of ``values``, at bag time recv_t (default t)."""
+        self._write_stamped_frame((topic,), msgtype, t, frame_id, body, (values,), recv_t)
+
+    def _write_stamped_frame(self, topics, msgtype: str, t: float, frame_id: str, body: str, rows,
+                             recv_t: float | None = None) -> None:
+        """:meth:`_write_stamped` for each topic with its values row, all stamped ``t`` at bag time
+        recv_t: the times are converted once, the records are the same bytes in the same order."""
         stamp = time_to_ns(t)
         ns = stamp if recv_t is None else time_to_ns(recv_t)
         sec, nsec = divmod(stamp, 1_000_000_000)
-        self._append(conn, ns, record.pack(prefix, ns // 1_000_000_000, ns % 1_000_000_000, size,
-                                           self._next_seq(topic) & 0xFFFFFFFF, sec, nsec, len(frame), frame,
-                                           *values))
+        rsec, rnsec = divmod(ns, 1_000_000_000)
+        seqs = self._seq
+        for topic, values in zip(topics, rows):
+            conn, record, prefix, size, frame = self._stamped_record(topic, msgtype, frame_id, body)
+            seq = seqs[topic]
+            seqs[topic] = seq + 1
+            self._append(conn, ns, record.pack(prefix, rsec, rnsec, size, seq & 0xFFFFFFFF, sec, nsec, len(frame),
+                                               frame, *values))
 
     def write_message(self, topic: str, t: float, msg, msgtype: str, latching: bool = False) -> None:
         """Serialize a typestore message object and write it."""
@@ -683,6 +697,15 @@ class BagWriter:
         half = 0.5 * yaw
         self._write_stamped(topic, "geometry_msgs/msg/PoseStamped", t, frame_id, "7d",
                             (x, y, z, 0.0, 0.0, math.sin(half), math.cos(half)), recv_t)
+
+    def write_pose_frame(self, topics, t: float, poses, frame_id: str = "world", z: float = 0.0,
+                         recv_t: float | None = None) -> None:
+        """One :meth:`write_pose` per topic, in order: ``topics[k]`` gets ``poses[k]`` (x, y, yaw),
+        all stamped ``t`` (a mocap frame's visible bodies), at bag time ``recv_t`` (default t)."""
+        sin, cos = math.sin, math.cos
+        self._write_stamped_frame(topics, "geometry_msgs/msg/PoseStamped", t, frame_id, "7d",
+                                  [(x, y, z, 0.0, 0.0, sin(0.5 * yaw), cos(0.5 * yaw)) for x, y, yaw in poses],
+                                  recv_t)
 
     def write_poses(self, topic: str, t, poses, frame_id: str = "world") -> None:
         """Many :meth:`write_pose` calls: t [N] s, poses [N, 3] (x, y, yaw)."""
@@ -707,6 +730,12 @@ class BagWriter:
         """ackermann_msgs/AckermannDriveStamped (steer rad, speed m/s)."""
         self._write_stamped(topic, "ackermann_msgs/msg/AckermannDriveStamped", t, frame_id, "5f",
                             (steer, steering_angle_velocity, speed, acceleration, jerk))
+
+    def write_ackermann_frame(self, topics, t: float, commands, frame_id: str = "base_link") -> None:
+        """One :meth:`write_ackermann` per topic, in order: ``topics[k]`` gets ``commands[k]``
+        (steer rad, speed m/s), all at ``t`` (one control tick of a fleet)."""
+        self._write_stamped_frame(topics, "ackermann_msgs/msg/AckermannDriveStamped", t, frame_id, "5f",
+                                  [(steer, 0.0, speed, 0.0, 0.0) for steer, speed in commands])
 
 
 def read_messages(bag_path, topic: str) -> list:

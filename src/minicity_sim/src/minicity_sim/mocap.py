@@ -146,7 +146,7 @@ class Mocap:
         visible = t >= self.dropout_until
         start &= self._was_visible
         start &= visible                   # one sample visible between dropouts
-        if start.any():
+        if np.count_nonzero(start):      # (count_nonzero: a cheaper any() on bool[N])
             lo, hi = p.dropout_duration_s
             k = int(np.count_nonzero(start))
             self.dropout_until[start] = t + self.rng.uniform(lo, hi, k)
@@ -175,10 +175,10 @@ class Mocap:
             unoccluded = t >= self.occluded_until
             start &= self._was_unoccluded
             start &= unoccluded            # seen once between occlusions
-            if start.any():
-                k = np.flatnonzero(start)
+            if np.count_nonzero(start):
+                k = start.nonzero()[0]
                 start[k] = u[k] < self.occlusion_rates(np.column_stack([body_x[k], body_y[k]])) * self.period
-                if start.any():
+                if np.count_nonzero(start):
                     lo, hi = p.occlusion_duration_s
                     k = int(np.count_nonzero(start))
                     self.occluded_until[start] = t + self.rng.uniform(lo, hi, k)
@@ -187,14 +187,14 @@ class Mocap:
             self._was_unoccluded = unoccluded
             visible = visible & unoccluded
         if p.outlier_rate_per_s > 0:
-            hit = np.flatnonzero(self.rng.random(self.n) < p.outlier_rate_per_s * self.period)
+            hit = (self.rng.random(self.n) < p.outlier_rate_per_s * self.period).nonzero()[0]
             if len(hit):
                 jump = self.rng.uniform(*p.outlier_jump_m, len(hit))
                 angle = self.rng.uniform(-np.pi, np.pi, len(hit))
                 poses[hit, 0] += jump * np.cos(angle)
                 poses[hit, 1] += jump * np.sin(angle)
                 self.counts["outliers"] += len(hit)
-        if not visible.all():
+        if np.count_nonzero(visible) < self.n:
             poses[~visible] = np.nan
         if p.swap_rate_per_s > 0 and self.n > 1:
             visible, poses = self._swap(t, body_x, body_y, visible, poses)
@@ -208,10 +208,10 @@ class Mocap:
         busy = set()
         changed = self._swapping
         if self._swapping:
-            ended = np.flatnonzero((self.swap_until <= t) & (self.swap_partner != self._identity))
+            ended = ((self.swap_until <= t) & (self.swap_partner != self._identity)).nonzero()[0]
             busy.update(ended.tolist())              # one frame right between two swaps
             self.swap_partner[ended] = ended
-        go = np.flatnonzero(self.rng.random(len(self._pair_i)) < p.swap_rate_per_s * self.period)
+        go = (self.rng.random(len(self._pair_i)) < p.swap_rate_per_s * self.period).nonzero()[0]
         if len(go):
             for a, b in zip(self._pair_i[go].tolist(), self._pair_j[go].tolist()):
                 if (a in busy or b in busy or self.swap_partner[a] != a or self.swap_partner[b] != b
@@ -223,7 +223,7 @@ class Mocap:
                 changed = True
         perm = self.swap_partner
         if changed:
-            self._swapping = bool((perm != self._identity).any())
+            self._swapping = bool(np.count_nonzero(perm != self._identity))
         if self._swapping:
             visible, poses = visible[perm], poses[perm]
         return visible, poses

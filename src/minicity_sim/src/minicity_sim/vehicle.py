@@ -142,7 +142,7 @@ class Fleet:
         steer = np.broadcast_to(np.asarray(steer, dtype=float), idx.shape)
         speed = np.broadcast_to(np.asarray(speed, dtype=float), idx.shape)
         ok = np.isfinite(steer) & np.isfinite(speed)
-        if ok.all():
+        if np.count_nonzero(ok) == len(ok):
             self._cmd[0, idx] = speed
             self._cmd[1, idx] = steer
             return ok
@@ -168,7 +168,7 @@ class Fleet:
         for _ in range(n_sub):
             self._substep()
         yaw = self._pose[2]
-        if np.any(np.abs(yaw) > np.pi):
+        if np.count_nonzero(np.abs(yaw) > np.pi):
             yaw[:] = wrap(yaw)
 
     def _substep(self):

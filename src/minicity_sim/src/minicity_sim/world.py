@@ -123,7 +123,7 @@ class World:
         return ok
 
     def _hold_frozen(self):
-        if np.any(self.frozen):
+        if np.count_nonzero(self.frozen):     # (a cheaper np.any on bool[N])
             self.fleet.cmd_speed[self.frozen] = 0.0
 
     # ---- state --------------------------------------------------------------------------------
@@ -184,6 +184,6 @@ class World:
                 log.info("t=%.2f road departure %s", self.t, self.names[i])
         self.colliding = pairs
         self.off_road = off
-        if np.any(self.frozen):
+        if np.count_nonzero(self.frozen):
             self.fleet.cmd_speed[self.frozen] = 0.0
             self.fleet.speed[self.frozen] = 0.0
