@@ -41,6 +41,17 @@ def load_client_params(path=None):
                             section="intersection")
 
 
+def _one_torch_thread():
+    """torch's kernels on the calling thread only, as in the failure_detector node: with a thread
+    pool the second thread spins at every small batch's barrier (closed loop, 4 cars, 300 s, the
+    same estimates: 15.9 CPU s on two threads, 13.6 s on one)."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 @dataclass
 class SessionSeeds:
     """The independent random streams of a session (numpy SeedSequences)."""
@@ -175,6 +186,7 @@ class BatchSil:
             from intersection_manager.intersection_step import MocapPose
 
             self._mocap_pose = MocapPose.from_yaw
+            _one_torch_thread()
         if isinstance(reservation_params, ReservationParams):
             rparams = reservation_params
         else:
