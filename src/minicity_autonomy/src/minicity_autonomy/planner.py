@@ -479,6 +479,7 @@ class Planner:
         self._entry_of_lane = {e.lane_id: (rb, e) for rb in city_map.roundabouts.values() for e in rb.entries}
         self._yield = None      # state of the current roundabout entry approach
         self._seen = []         # (t, [M,2] world xy) of the perceived cars over the last standing_time
+        self._path_bl = None    # (path, pose, path in base_link) when the last plan transformed its path
 
     # ---- route -----------------------------------------------------------------------------
     def _next_lane(self, lane_id: str) -> str:
@@ -590,7 +591,6 @@ class Planner:
             # contiguous float copies for interp, which would otherwise convert them every call
             self._route_x = np.ascontiguousarray(self._route_pts[:, 0])
             self._route_y = np.ascontiguousarray(self._route_pts[:, 1])
-            self._route_box_f = self._route_box.astype(float)
             self._route_unlined_f = self._route_unlined.astype(float)
         return self._route_pts, self._route_s, self._route_box
 
@@ -607,6 +607,7 @@ class Planner:
         return _interp(np.minimum(np.maximum(stations, st[0]), st[-1]), st, self._route_unlined_f) > 0.5
 
     def _map_path(self, s0: float):
+        """(path [N,2] world, its route stations) of the map centreline around station ``s0``."""
         pts, st, _ = self._route_polyline()
         p = self.params
         raw = np.arange(s0 - p.path_behind, s0 + p.path_length + 1e-9, p.path_step)
@@ -620,8 +621,7 @@ class Planner:
             if before.any():
                 h = self.map.lanes[self.route[0]].headings[0]
                 path[before] = pts[0] + np.outer(raw[before] - st[0], (math.cos(h), math.sin(h)))
-        in_box = _interp(grid, st, self._route_box_f) > 0.5
-        return path, grid, in_box
+        return path, grid
 
     # ---- speed pieces ------------------------------------------------------------------------
     def _turn_speed(self, path: np.ndarray, stations: np.ndarray, s0: float, desired: float) -> float:
@@ -835,6 +835,7 @@ class Planner:
         holds at the stop line, fail safe).
         """
         p = self.params
+        self._path_bl = None
         finite = False
         if pose is not None and len(pose) >= 3:
             x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
@@ -849,7 +850,7 @@ class Planner:
         if self.mission is not None:
             self._mission_progress(t, s)
         lane = self.map.lanes[self.route[0]]
-        path, stations, in_box = self._map_path(s)
+        path, stations = self._map_path(s)
         iid_here = self.map.in_intersection(x, y)
 
         # lateral correction from the detected lane lines, not where the lines do not outline one
@@ -930,7 +931,9 @@ class Planner:
                 and not t - perception_stamp <= p.perception_timeout):
             speed, reason = 0.0, PERCEPTION
         elif p.collision_avoidance and len(cars_bl):   # no car in view: nothing to follow
-            v_follow = self._follow_speed(to_base_link(path, (x, y, yaw)), cars_bl, measured_speed or speed)
+            path_bl = to_base_link(path, (x, y, yaw))
+            self._path_bl = (path, pose, path_bl)
+            v_follow = self._follow_speed(path_bl, cars_bl, measured_speed or speed)
             if v_follow < speed:
                 speed, reason = v_follow, CAR_AHEAD
         if speed < p.min_speed:
@@ -946,6 +949,14 @@ class Planner:
                 dest = (self.mission.current.lane_id, self.mission.current.s)
         return PlanOutput(path, float(speed), reason if speed == 0.0 else "", lane.id, float(s), float(d),
                           list(self.route), next_turn, float(dist_stop), iid_here, used, correction, dest, reached)
+
+    def path_in_base_link(self, path, pose):
+        """The last plan's ``path`` in base_link at ``pose`` if the plan transformed it there (the
+        same path and pose objects it planned with), else None."""
+        cached = self._path_bl
+        if cached is not None and cached[0] is path and cached[1] is pose and len(pose) == 3:
+            return cached[2]
+        return None
 
     def _stop_lane_ahead(self, lane_id: str) -> str:
         lane, seen = self.map.lanes[lane_id], set()

@@ -145,8 +145,8 @@ class AutonomyDriver:
         s, _ = planner._localize(x, y, yaw)
         pts, st, box = planner._route_polyline()
         # the window of the (increasing) route stations is contiguous: slice it
-        a = int(np.searchsorted(st, s - 0.1, side="left"))     # first station >= s - 0.1
-        b = int(np.searchsorted(st, s + 1.5, side="right"))    # first station > s + 1.5
+        a = int(st.searchsorted(s - 0.1, side="left"))     # first station >= s - 0.1
+        b = int(st.searchsorted(s + 1.5, side="right"))    # first station > s + 1.5
         if b - a < 2:
             return {}
         return map_lane_lines(pts[a:b], (x, y, yaw), self.map.lane_width, self.lane_offset,
