@@ -229,8 +229,7 @@ class CarStep:
             steer, speed = self.reckless.step(now, pose, plan.path)
         else:
             desired = 0.0 if safety_stop else plan.desired_speed   # no PI windup while the mux holds the car
-            out = self.controller.step(now, pose, plan.path, desired, speed_now,
-                                       path_bl=self.planner.path_in_base_link(plan.path, pose))
+            out = self.controller.step(now, pose, plan.path, desired, speed_now)
             steer, speed = out.steering_angle, out.speed
         return CarOutput(steer, speed, safety_stop, plan, plan.stop_reason or DRIVING, request, release, released_by,
                          iid, light)

@@ -104,16 +104,13 @@ class Controller:
             self._integral = min(max(self._integral + error * dt, -bound), bound)
         return self._setpoint + p.speed_kp * error + p.speed_ki * self._integral
 
-    def step(self, t: float, pose, path, desired_speed: float, measured_speed: float = None,
-             path_bl: np.ndarray = None) -> ControlOutput:
+    def step(self, t: float, pose, path, desired_speed: float, measured_speed: float = None) -> ControlOutput:
         """One control step. ``path``: [N,2] points (world frame with the car's world ``pose``, or base_link
-        with ``pose=(0,0,0)``). Missing/empty path or a non-finite pose -> zero command. ``path_bl``:
-        ``to_base_link(path, pose)`` if the caller already has it."""
+        with ``pose=(0,0,0)``). Missing/empty path or a non-finite pose -> zero command."""
         if path is None or len(path) == 0 or pose is None or not all(map(math.isfinite, pose)):
             self.speed_command(t, 0.0, measured_speed)
             return ControlOutput(0.0, 0.0)
-        if path_bl is None:
-            path_bl = to_base_link(path, pose)
+        path_bl = to_base_link(path, pose)
         v_for_lookahead = measured_speed if measured_speed is not None and math.isfinite(measured_speed) else desired_speed
         steer, curvature, target = self.steering(path_bl, v_for_lookahead)
         speed = self.speed_command(t, desired_speed, measured_speed)

@@ -479,7 +479,6 @@ class Planner:
         self._entry_of_lane = {e.lane_id: (rb, e) for rb in city_map.roundabouts.values() for e in rb.entries}
         self._yield = None      # state of the current roundabout entry approach
         self._seen = []         # (t, [M,2] world xy) of the perceived cars over the last standing_time
-        self._path_bl = None    # (path, pose, path in base_link) when the last plan transformed its path
 
     # ---- route -----------------------------------------------------------------------------
     def _next_lane(self, lane_id: str) -> str:
@@ -835,7 +834,6 @@ class Planner:
         holds at the stop line, fail safe).
         """
         p = self.params
-        self._path_bl = None
         finite = False
         if pose is not None and len(pose) >= 3:
             x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
@@ -857,8 +855,7 @@ class Planner:
         # lane: inside a box (no paint) and on a roundabout, whose ring splits and merges at every
         # arm (there the camera's lines lead into the exits: measured up to 16 cm off the route)
         correction, used = 0.0, False
-        # the path stations are already clipped to the route, as _unlined would clip them
-        unlined = _interp(stations, self._route_s, self._route_unlined_f) > 0.5
+        unlined = self._unlined(stations)
         any_unlined = bool(unlined.any())
         if lane_detection is not None and iid_here is None and lane.roundabout_id is None and p.detection_weight > 0:
             lines = extract_lines(lane_detection, p.detection_min_confidence)
@@ -931,9 +928,7 @@ class Planner:
                 and not t - perception_stamp <= p.perception_timeout):
             speed, reason = 0.0, PERCEPTION
         elif p.collision_avoidance and len(cars_bl):   # no car in view: nothing to follow
-            path_bl = to_base_link(path, (x, y, yaw))
-            self._path_bl = (path, pose, path_bl)
-            v_follow = self._follow_speed(path_bl, cars_bl, measured_speed or speed)
+            v_follow = self._follow_speed(to_base_link(path, (x, y, yaw)), cars_bl, measured_speed or speed)
             if v_follow < speed:
                 speed, reason = v_follow, CAR_AHEAD
         if speed < p.min_speed:
@@ -949,14 +944,6 @@ class Planner:
                 dest = (self.mission.current.lane_id, self.mission.current.s)
         return PlanOutput(path, float(speed), reason if speed == 0.0 else "", lane.id, float(s), float(d),
                           list(self.route), next_turn, float(dist_stop), iid_here, used, correction, dest, reached)
-
-    def path_in_base_link(self, path, pose):
-        """The last plan's ``path`` in base_link at ``pose`` if the plan transformed it there (the
-        same path and pose objects it planned with), else None."""
-        cached = self._path_bl
-        if cached is not None and cached[0] is path and cached[1] is pose and len(pose) == 3:
-            return cached[2]
-        return None
 
     def _stop_lane_ahead(self, lane_id: str) -> str:
         lane, seen = self.map.lanes[lane_id], set()
@@ -1053,16 +1040,7 @@ class Planner:
     def _remember_seen(self, t: float, cars_bl: np.ndarray, pose):
         """Keep the world positions of the perceived cars over the last ``standing_time``."""
         keep = t - self.params.standing_time - 0.5
-        seen = self._seen
-        if seen and seen[-1][0] < t:
-            # the stamps are increasing (each call keeps only older ones, then appends t): drop the
-            # too old ones from the front
-            n = 0
-            while n < len(seen) and not seen[n][0] >= keep:
-                n += 1
-            del seen[:n]
-        else:
-            self._seen = [(ts, xy) for ts, xy in seen if ts >= keep and ts < t]
+        self._seen = [(ts, xy) for ts, xy in self._seen if ts >= keep and ts < t]
         self._seen.append((t, to_world(cars_bl, pose) if len(cars_bl) else np.zeros((0, 2))))
 
     def _standing(self, t: float, xy) -> bool:

@@ -289,8 +289,9 @@ class _BoxGrid:
 
     Per cell: 1 if every point of it is inside some polygon, 0 if none is, 2 if unknown (the cell
     may touch an edge); and bounds on the distance from any of its points to the nearest edge.
-    Callers run the exact test only on points in unknown cells. The grid extends ``pad`` beyond the polygons' bounding box; points beyond it (or NaN) fall into the
-    outermost ring of cells, whose labels hold for everything outside.
+    Callers run the exact test only on points in unknown cells. The grid extends ``pad`` beyond
+    the polygons' bounding box; points beyond it (or NaN) fall into the outermost ring of cells,
+    whose labels hold for everything outside.
 
     A point farther than _EPS from every edge gets the geometrically right answer from the float
     ray casting and distance code (their rounding errors are ~1e-14 m here), so a cell clear of
@@ -352,101 +353,6 @@ class _BoxGrid:
             if len(self._near) < 16:
                 self._near[margin_m] = labels
         return labels
-
-
-class _RoadGrid:
-    """Uniform grid over the drivable area that answers :meth:`CityMap.on_road_many` where a whole
-    cell is certain, labelled lazily a block of cells at a time (only where points were asked).
-
-    Per margin and cell: 1 if every point of it is on the road (near a road sample or in / near an
-    intersection box), 0 if none is, 2 if unknown, 3 not labelled yet. Callers run the exact test
-    on points in unknown cells; the outermost ring (where points beyond the grid and NaN fall) is
-    always unknown, so those get the exact test and its errors. Labels come from each cell
-    centre's distance to the nearest road sample and to the boxes' edges (within the cell's half
-    diagonal of every point of it), with the same _EPS allowance for rounding as :class:`_BoxGrid`.
-    """
-
-    _EPS = _BoxGrid._EPS
-    BLOCK = 16          # cells per block side
-    REACH = 0.25        # m, see _block_geometry
-
-    def __init__(self, road_tree, half_width, box_tests, cell: float = 0.05, pad: float = 1.0):
-        self.road_tree = road_tree
-        self.hw_min, self.hw_max = float(np.min(half_width)), float(np.max(half_width))
-        self.box_tests = box_tests
-        self.cell, self.pad = cell, pad
-        lo = np.min([road_tree.mins] + [t.lo for t in box_tests], axis=0) - pad
-        hi = np.max([road_tree.maxes] + [t.hi for t in box_tests], axis=0) + pad
-        self.nbx, self.nby = (int(v) for v in np.ceil((hi - lo) / (cell * self.BLOCK)))
-        self.nx, self.ny = self.nbx * self.BLOCK, self.nby * self.BLOCK
-        self.origin, self.inv_cell = lo, 1.0 / cell
-        self.top = np.array([self.nx - 1, self.ny - 1], float)
-        self.strides = np.array([1, self.nx], np.intp)
-        self.r = cell * math.sqrt(0.5) * (1 + 1e-6) + self._EPS
-        self._geometry = {}     # block -> (cells, road distance and lower bound, box inside, box distance bounds)
-        self._labels = {}       # margin -> int8 labels per cell
-
-    def cells(self, xy: np.ndarray) -> np.ndarray:
-        """Flat cell index of each point [N,2] (the outermost ring for points beyond the grid)."""
-        f = (xy - self.origin) * self.inv_cell
-        np.fmax(f, 0.0, out=f)
-        np.fmin(f, self.top, out=f)
-        return f.astype(np.intp) @ self.strides
-
-    def labels(self, margin_m: float) -> np.ndarray:
-        """int8 labels per cell for margin_m (m, >= 0), 3 where not labelled yet."""
-        labels = self._labels.get(margin_m)
-        if labels is None:
-            labels = np.full(self.nx * self.ny, 3, np.int8)
-            if len(self._labels) < 16:
-                self._labels[margin_m] = labels
-        return labels
-
-    def fill(self, labels: np.ndarray, cells: np.ndarray, margin_m: float):
-        """Label the blocks of ``cells`` in ``labels`` (of margin_m)."""
-        cx, cy = cells % self.nx // self.BLOCK, cells // self.nx // self.BLOCK
-        eps, r = self._EPS, self.r
-        for block in np.unique(cx + cy * self.nbx).tolist():
-            idx, road_d, road_lo, box_in, box_lo, box_hi = self._block_geometry(block)
-            near1 = box_in & (box_lo > r + eps)
-            near1 |= box_hi + r < margin_m - eps
-            near0 = ~box_in & (box_lo - r > margin_m + eps)
-            lab = np.full(len(idx), 2, np.int8)
-            lab[(road_lo - r > self.hw_max + margin_m + eps) & near0] = 0
-            lab[(road_d + r < self.hw_min + margin_m - eps) | near1] = 1
-            ix, iy = idx % self.nx, idx // self.nx
-            lab[(ix == 0) | (iy == 0) | (ix == self.nx - 1) | (iy == self.ny - 1)] = 2
-            labels[idx] = lab
-
-    def _block_geometry(self, block: int):
-        geo = self._geometry.get(block)
-        if geo is None:
-            b = self.BLOCK
-            bx, by = block % self.nbx, block // self.nbx
-            ix, iy = np.meshgrid(np.arange(bx * b, bx * b + b), np.arange(by * b, by * b + b))
-            ix, iy = ix.ravel(), iy.ravel()
-            centre = self.origin + (np.column_stack([ix, iy]) + 0.5) * self.cell
-            # distances up to REACH beyond the widest lane and the boxes (larger margins: exact
-            # test) keep the queries short
-            reach = self.REACH
-            road_d = self.road_tree.query(centre, distance_upper_bound=self.hw_max + reach)[0]
-            road_lo = np.fmin(road_d, self.hw_max + reach)    # inf: no sample that near
-            # box edge distances only for centres within REACH (per axis) of a box's bounding
-            # box, and not for cells on the road at any margin; elsewhere REACH bounds them
-            box_in = np.zeros(len(centre), bool)
-            box_lo = np.full(len(centre), reach)
-            box_hi = np.full(len(centre), np.inf)
-            open_ = road_d + self.r >= self.hw_min - self._EPS
-            for t in self.box_tests:
-                k = np.flatnonzero(open_ & np.all((centre >= t.lo - reach) & (centre <= t.hi + reach), axis=1))
-                if len(k):
-                    pts = centre[k]
-                    box_in[k] |= t(pts)
-                    d = distance_to_polyline(pts, t.poly)
-                    box_lo[k] = np.minimum(box_lo[k], d)
-                    box_hi[k] = np.minimum(box_hi[k], d)
-            geo = self._geometry[block] = (ix + iy * self.nx, road_d, road_lo, box_in, box_lo, box_hi)
-        return geo
 
 
 def _resample(points: np.ndarray, headings: np.ndarray, step: float):
@@ -591,7 +497,6 @@ class CityMap:
         self._zone_tests = [(iid, a.lane_id, _PolygonTest(a.entrance_zone))
                             for iid, it in self.intersections.items() for a in it.approaches]
         self._box_grid_cache = False
-        self._road_grid = None
         self._seg_cache = {}
         self._roundabout_trees = []
         for rid, rb in self.roundabouts.items():
@@ -787,29 +692,6 @@ class CityMap:
     def on_road_many(self, xy, margin_m: float = 0.0) -> np.ndarray:
         """bool[N]: inside any road lane (|d| <= width/2 + margin) or intersection box."""
         xy = np.atleast_2d(np.asarray(xy, float))
-        if not (margin_m >= 0 and math.isfinite(margin_m) and xy.ndim == 2 and xy.shape[1] == 2):
-            return self._on_road_exact(xy, margin_m)
-        grid = self._road_grid
-        if grid is None:
-            grid = self._road_grid = _RoadGrid(self._road_tree, self._road_half_width,
-                                               [t for _, t in self._box_tests])
-        margin_m = float(margin_m)
-        labels = grid.labels(margin_m)
-        cells = grid.cells(xy)
-        lab = labels[cells]
-        out = lab == 1
-        unknown = lab >= 2
-        if unknown.any():
-            if np.count_nonzero(lab == 3):
-                grid.fill(labels, cells[lab == 3], margin_m)
-                lab = labels[cells]
-                out = lab == 1
-                unknown = lab == 2
-            if unknown.any():
-                out[unknown] = self._on_road_exact(xy[unknown], margin_m)
-        return out
-
-    def _on_road_exact(self, xy, margin_m: float) -> np.ndarray:
         dist, idx = self._road_tree.query(xy)
         out = dist <= self._road_half_width[idx] + margin_m
         if not out.all():

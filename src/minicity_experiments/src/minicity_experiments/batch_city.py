@@ -315,9 +315,8 @@ class BatchCity:
         self.result.passages = {nm: [] for nm in self.names}
         self._rec = {k: [] for k in ("t", "poses", "speeds", "in_box", "warned", "safety_stop", "permission",
                                      "stop_line_margin")}
-        logs = sil.logs                    # the session's logs are the result's
-        self.result.estimates, self.result.warnings, self.result.requests = logs.estimates, logs.warnings, logs.requests
-        self.result.releases, self.result.revoked, self.result.first_flag_t = logs.releases, logs.revoked, logs.first_flag_t
+        for name in ("estimates", "warnings", "requests", "releases", "revoked", "first_flag_t"):
+            setattr(self.result, name, getattr(sil.logs, name))    # the session's logs are the result's
         self._inside = np.zeros(n, bool)
 
     @property

@@ -46,9 +46,7 @@ def _session(job) -> dict:
 
     from minicity_experiments.city_eval import CityEvalConfig, build_city
 
-    cars, minutes, seed, map_name, forked = job
-    if forked:
-        _single_thread_torch()
+    cars, minutes, seed, map_name = job
     cpu0 = time.process_time()
     config = CityEvalConfig(map_name=map_name, cars=int(cars), minutes=float(minutes), seed=int(seed),
                             detector=_DETECTOR)
@@ -57,23 +55,14 @@ def _session(job) -> dict:
             "cpu_s": time.process_time() - cpu0}
 
 
-def _single_thread_torch():
-    """The intersection computers run torch on one thread (failure_detector does the same); a
-    forked worker must not share the parent's thread pool."""
-    try:
-        import torch
-    except ImportError:
-        return
-    torch.set_num_threads(1)
-
-
 def closed_loop_false_flags(detector, cars: int = 4, minutes: float = 5.0, seed: int = 0,
                             map_name: str = "city", car_hours: float | None = None, workers: int = 1) -> dict:
     """False flags per nominal car-hour of ``detector`` in the nominal city, with a Poisson 95 % interval.
 
     One session of ``cars`` cars for ``minutes`` (seed ``seed``), or, with ``car_hours``, as many
     such sessions (seeds ``seed``, ``seed + 1``, ...) as make at least that exposure, run on
-    ``workers`` processes (forked: each inherits the detector)."""
+    ``workers`` processes (forked: each inherits the detector; the session's intersection computers
+    run torch on one thread, :class:`minicity_experiments.batch_sil.BatchSil`)."""
     import math
     import multiprocessing as mp
     import time
@@ -89,12 +78,11 @@ def closed_loop_false_flags(detector, cars: int = 4, minutes: float = 5.0, seed:
         raise ValueError(f"--workers: must be an integer >= 1, got {workers!r}")
     per_session = int(cars) * float(minutes) / 60.0
     n_sessions = 1 if car_hours is None else max(1, math.ceil(car_hours / per_session - 1e-9))
-    forked = workers > 1 and n_sessions > 1
-    jobs = [(int(cars), float(minutes), int(seed) + k, map_name, forked) for k in range(n_sessions)]
+    jobs = [(int(cars), float(minutes), int(seed) + k, map_name) for k in range(n_sessions)]
     wall0 = time.perf_counter()
     _DETECTOR = detector
     try:
-        if not forked:
+        if workers == 1 or n_sessions == 1:
             sessions = [_session(j) for j in jobs]
         else:
             with mp.get_context("fork").Pool(min(int(workers), n_sessions)) as pool:

@@ -280,8 +280,8 @@ def _simulate(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dict:
 def _run(session, spec, params, bag, pose_topics, epoch, frame_id, cars, names, handovers, before_step=None,
          after_tick=None):
     """Step ``session`` for the run's duration, writing every delivered mocap frame and world event;
-    ``before_step(t)`` runs before each world step, ``after_tick(t)`` after each step that held a
-    control tick (t: the time of the tick)."""
+    ``before_step(t, tick)`` runs before each world step (``tick``: the step holds a control tick),
+    ``after_tick(t)`` after each step that held one (t: the time of the step or tick)."""
     world = session.world
     per_tick = max(int(round(params.control_period_s / params.world_dt_s)), 1)
     for _ in range(int(round(spec.duration_s / world.dt))):
@@ -404,7 +404,8 @@ def _simulate_city(spec: RunSpec, params: GenerateParams, bag_path: Path) -> dic
     spawns = city.spawn_poses(n, np.random.default_rng(s_spawn))
     s_world, s_mocap, s_fleet, s_lanes, _ = np.random.SeedSequence(int(s_city.generate_state(1)[0])).spawn(5)
     session = BatchSil(city, [(nm, "nominal") for nm in names], SessionSeeds(s_world, s_mocap, s_fleet, s_lanes),
-                       warnings=False, lane_params=lane_params, world_dt_s=params.world_dt_s, control_period_s=params.control_period_s,
+                       warnings=False, lane_params=lane_params, world_dt_s=params.world_dt_s,
+                       control_period_s=params.control_period_s,
                        planner_params=load_planner_params(route_mode="mission", mission_kind="endless"),
                        spawn=spawns)
     world, fleet = session.world, session.fleet

@@ -584,7 +584,7 @@ class BagWriter:
         self._callerid = callerid
         self._conns: dict = {}
         self._prefix: dict = {}       # connection id -> _record_prefix
-        self._stamped_records: dict = {}   # (topic, msgtype, frame_id, body) -> (connection, struct, frame)
+        self._stamped_records: dict = {}   # (topic, msgtype, frame_id, body) -> _stamped_record
         self._seq: Counter = Counter()
         self._open = False
 

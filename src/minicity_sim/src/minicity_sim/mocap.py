@@ -146,9 +146,9 @@ class Mocap:
         visible = t >= self.dropout_until
         start &= self._was_visible
         start &= visible                   # one sample visible between dropouts
-        if np.count_nonzero(start):      # (count_nonzero: a cheaper any() on bool[N])
+        k = int(np.count_nonzero(start))  # (count_nonzero: a cheaper any() on bool[N])
+        if k:
             lo, hi = p.dropout_duration_s
-            k = int(np.count_nonzero(start))
             self.dropout_until[start] = t + self.rng.uniform(lo, hi, k)
             self.counts["dropouts"] += k
             visible = t >= self.dropout_until
@@ -178,11 +178,11 @@ class Mocap:
             if np.count_nonzero(start):
                 k = start.nonzero()[0]
                 start[k] = u[k] < self.occlusion_rates(np.column_stack([body_x[k], body_y[k]])) * self.period
-                if np.count_nonzero(start):
+                n_start = int(np.count_nonzero(start))
+                if n_start:
                     lo, hi = p.occlusion_duration_s
-                    k = int(np.count_nonzero(start))
-                    self.occluded_until[start] = t + self.rng.uniform(lo, hi, k)
-                    self.counts["occlusions"] += k
+                    self.occluded_until[start] = t + self.rng.uniform(lo, hi, n_start)
+                    self.counts["occlusions"] += n_start
                     unoccluded = t >= self.occluded_until
             self._was_unoccluded = unoccluded
             visible = visible & unoccluded

@@ -62,10 +62,6 @@ class SilWorld:
         self._next_sense = world.t
         self._none_seen = [np.zeros((0, 3))]
 
-    @property
-    def n(self) -> int:
-        return self.world.n
-
     def step(self) -> list:
         """One world step of dt (the registered drivers first); the events that started in it."""
         return self.world.step()
@@ -103,8 +99,9 @@ def build_sil_world(city_map, names, *, world_rng, mocap_rng=None, dt: float = 0
     """The one place a SIL world is built.
 
     ``world_rng`` draws the default spawn (``spawn`` None: :meth:`CityMap.spawn_poses`; or a list of
-    (lane_id, s[, d]) per car; False: not yet, the caller spawns with ``world.spawn``); ``mocap_rng`` the motion capture's noise and artefacts (None: no
-    motion capture, the caller brings its own). ``perception`` defaults to config/sim.yaml's.
+    (lane_id, s[, d]) per car; False: not yet, the caller spawns with ``world.spawn``);
+    ``mocap_rng`` the motion capture's noise and artefacts (None: no motion capture, the caller
+    brings its own). ``perception`` defaults to config/sim.yaml's.
     """
     world = World(city_map, len(names), vehicle_params, rng=world_rng, dt=dt, names=list(names), spawn=False)
     if spawn is not False:
