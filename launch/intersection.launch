@@ -10,7 +10,7 @@
      Start one per intersection of the map. The two nodes do not take each other down (no required)
      and both respawn; each publishes its part of the heartbeat (signal_state, detector_status). -->
 <launch>
-  <arg name="model" default="" doc="shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, speed-threshold, fft-threshold, kalman); empty: failure_detector.yaml's model, the deployed one"/>
+  <arg name="model" default="" doc="shipped model name (stream-lstm, stream-gru, stream-cfc, lstm, gru, cfc, mlp, speed-mlp, fft-mlp, speed-threshold, fft-threshold, kalman); empty: failure_detector.yaml's model, the deployed one"/>
   <arg name="checkpoint" default="" doc="a checkpoint/baseline file instead of a shipped model"/>
   <arg name="threshold" default="" doc="detection threshold Z_bar; empty: failure_detector.yaml's"/>
   <arg name="rate" default="" doc="Hz, pose sampling rate of the windows (must match the model); empty: failure_detector.yaml's rate_hz"/>

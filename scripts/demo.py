@@ -5,11 +5,13 @@ intersections and a roundabout) on seeded missions through the real nodes (camer
 planner, controller, noisy driver, mux); one intersection computer per intersection runs the
 shipped FailureNet on their mocap poses, runs its light (or reservations) and warns cars
 approaching it.
-A one-line live status shows who is flagged and which warnings went out; at the end a short
-report (accuracy at 1 Hz outside the intersection, warnings, collisions) and plots are written to
-a folder whose path is printed.
+A live status shows who is flagged and which warnings went out (one line rewritten in place on a
+terminal, a line every 10 s in a log); at the end a short report (per car: flag episodes, warnings
+its flag caused, the failing car's delay from onset to flag; accuracy at 1 Hz outside the
+intersection, collisions) and plots are written to a folder whose path is printed.
 """
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -25,6 +27,7 @@ class LiveStatus:
     def __init__(self, intersections):
         self.started = False
         self.intersections = list(intersections)
+        self.last_line = -math.inf
 
     def __call__(self, session):
         if not self.started:
@@ -43,8 +46,12 @@ class LiveStatus:
                 rospy.Subscriber(f"/{car}/intersection_warning", IntersectionWarning, self._on_warning, queue_size=5)
             self.started = True
         cars = "  ".join(f"{v}: P={p:.2f}{' FLAGGED' if u else ''}" for v, (p, u) in sorted(self.p.items()))
-        sys.stdout.write(f"\r[demo] t={self.t:5.1f} s  {cars or 'warming up (10 s of poses)'}  "
-                         f"warnings sent: {self.warnings}    ")
+        line = f"[demo] t={self.t:5.1f} s  {cars or 'warming up'}  warnings sent: {self.warnings}"
+        if sys.stdout.isatty():          # one line rewritten in place; a log gets a line every 10 s
+            sys.stdout.write(f"\r{line}    ")
+        elif time.monotonic() - self.last_line >= 10.0:
+            sys.stdout.write(line + "\n")
+            self.last_line = time.monotonic()
         sys.stdout.flush()
 
     def _on_warning(self, msg):
@@ -58,11 +65,13 @@ def main() -> int:
     parser.add_argument("--model", default=os.environ.get("DEMO_MODEL"),
                         help="detector (default: the deployed one, failure_detector.yaml's model)")
     parser.add_argument("--map", default=os.environ.get("DEMO_MAP", "city"), help="map name or yaml path (figure-eight: minicity)")
+    parser.add_argument("--seed", type=int, default=int(os.environ.get("DEMO_SEED", 0)),
+                        help="seed of the session (missions, mocap noise, the failure's draw)")
     parser.add_argument("--out", default=os.environ.get("DEMO_OUT"))
     args = parser.parse_args()
     from intersection_manager.checkpoint import load_detector
     from intersection_manager.intersection_step import load_detector_params
-    from minicity_experiments.deploy_eval import deployment_accuracy, plot_timeline, score_session
+    from minicity_experiments.deploy_eval import deployment_accuracy, flag_report, plot_timeline, score_session
     from minicity_common.map import load_map
     from minicity_sim.plotting import plot_map
     from minicity_learning.bagio import read_bag
@@ -81,11 +90,12 @@ def main() -> int:
           f"{args.seconds:g} s of driving")
     t0 = time.time()
     bags = run_sil_session([("car1", "nominal"), ("car2", args.failure)], args.seconds, out / "demo", rtf=1.0,
-                           map_name=args.map, intersection={"model": args.model, "vehicles": "[car1,car2]"},
+                           seed=args.seed, map_name=args.map, intersection={"model": args.model, "vehicles": "[car1,car2]"},
                            progress=LiveStatus(city.intersections))
     print()
-    session = score_session(bags[0], city, {"main": [f"/intersection/{iid}/failure_estimates"
-                                                     for iid in city.intersections]})
+    topics = [f"/intersection/{iid}/failure_estimates" for iid in city.intersections]
+    session = score_session(bags[0], city, {"main": topics})
+    flags = flag_report(bags[0], topics)
     acc = deployment_accuracy([session], "main")
     warned = sorted({w[1] for w in session.warnings if w[2]})
     timeline = plot_timeline(session, "main", out / "timeline.png", f"{detector.name}: car1 nominal, car2 {args.failure}")
@@ -95,15 +105,27 @@ def main() -> int:
     plot_map(city, trajectories, out / "trajectories.png", title="demo trajectories")
     fmt = lambda v: "n/a" if v is None else f"{v:.0f}%"
     print("[demo] report")
+    for car, f in flags.items():
+        if f["mode"] == "nominal":
+            verdict = "OK, never flagged" if f["flag_episodes"] == 0 else "FALSELY FLAGGED"
+            print(f"  {car} (nominal): {f['flag_episodes']} flag episode(s), {f['warnings_caused']} warning(s) "
+                  f"caused{' to ' + ', '.join(f['warned']) if f['warned'] else ''} ({f['estimates']} estimates): {verdict}")
+        else:
+            delay = "never flagged after its onset" if f["delay_s"] is None else \
+                (f"flagged {f['delay_s']:.1f} s after its onset at t={f['onset_t']:.1f} s "
+                 f"({f['delay_watched_s']:.1f} s after an intersection computer first saw it then)")
+            print(f"  {car} ({f['mode']}): {delay}; {f['flag_episodes']} flag episode(s), {f['warnings_caused']} "
+                  f"warning(s) caused{' to ' + ', '.join(f['warned']) if f['warned'] else ''} ({f['estimates']} estimates)")
     print(f"  detector accuracy at 1 Hz outside the intersection: all {fmt(acc['all'])}, "
           f"car2 ({args.failure}) {fmt(acc[args.failure])}, car1 (nominal) {fmt(acc['nominal'])} "
-          f"({acc['n_scored']} estimates scored)")
+          f"({acc['n_scored']} estimates scored; a streaming detector's decision is its flag, not P >= 0.5)")
     print(f"  warnings: {sum(1 for w in session.warnings if w[2])} active messages, received by {warned or 'nobody'}")
     print(f"  intersection passages: " + ", ".join(f"{v} {len(p)}" for v, p in sorted(session.passages.items())))
     print(f"  car-car collisions: {len(session.collisions)}")
     print(f"  bag: {bags[0]}")
     print(f"[demo] plots and report in {out} ({timeline.name}, trajectories.png); {time.time() - t0:.0f} s")
-    (out / "report.txt").write_text(f"accuracy {acc}\nwarnings to {warned}\ncollisions {session.collisions}\n")
+    (out / "report.txt").write_text(f"flags {flags}\naccuracy {acc}\nwarnings to {warned}\n"
+                                    f"collisions {session.collisions}\n")
     return 0
 
 

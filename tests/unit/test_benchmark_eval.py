@@ -215,9 +215,10 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def city_benchmark(tmp_path_factory):
     """The make target's miniature: scripts/benchmark.sh at a tiny size (three-car, one-minute runs,
-    one epoch) -> bags, datasets, every network and baseline, the benchmark table."""
+    one epoch) -> bags, datasets, every network and baseline, the streaming networks with their
+    calibrated alarms, the delay-against-false-alarm reports, the benchmark table."""
     d = tmp_path_factory.mktemp("bench")
-    env = dict(os.environ, TRAIN_HOURS="0.2", TEST_HOURS="0.15", CARS="3", RUN_MINUTES="1", EPOCHS="1",
+    env = dict(os.environ, TRAIN_HOURS="0.2", TEST_HOURS="0.15", SELECTION_HOURS="0.15", CARS="3", RUN_MINUTES="1", EPOCHS="1",
                RESTARTS="1", BOOTSTRAP="50", CLOSED_LOOP_MINUTES="0")   # closed loop: its own test below
     out = subprocess.run([str(ROOT / "scripts" / "benchmark.sh"), "out"], capture_output=True, text=True, cwd=d,
                          env=env, timeout=hang_guard(600))
@@ -227,6 +228,12 @@ def city_benchmark(tmp_path_factory):
 
 def test_benchmark_script_end_to_end(city_benchmark):
     d = city_benchmark
+    for name in ("stream_selection", "stream_test"):
+        report = json.loads((d / name / "stream_eval.json").read_text())
+        names = [m["name"] for m in report["methods"]]
+        assert names[:3] == ["Streaming FailureNet-CfC", "Streaming FailureNet-GRU", "Streaming FailureNet-LSTM"]
+        assert "FailureNet-LSTM" in names and report["samples"] > 0
+    assert json.loads((d / "stream_selection" / "stream_eval.json").read_text())["split"] == "val"
     text = (d / "benchmark.json").read_text()
     assert str(d) not in text and "/work/" not in text          # no machine paths
     r = json.loads(text)

@@ -1,16 +1,19 @@
 # Online failure detector of the intersection computer (intersection_manager.online.OnlineDetectorParams).
 # Units: s, Hz, m (REP-103).
 
-# Detector: a shipped model name (lstm, gru, cfc, mlp, speed-mlp, fft-mlp, or a fitted baseline
-# such as speed-threshold; looked up in intersection_manager/models/, the detection benchmark's
-# models) or a path to a .safetensors checkpoint / baseline .json. Default cfc: the method that wins
-# the detection benchmark's val split (README, "Detection benchmark with headroom"). Every launch
-# file and command that deploys a detector takes this value unless told otherwise.
-model: cfc
-# Detection threshold Z_bar on the model's probability; a vehicle with probability >= Z_bar is
+# Detector: a shipped model name (stream-lstm, stream-gru, stream-cfc: streaming FailureNet with a
+# state per car and a calibrated CUSUM alarm; lstm, gru, cfc, mlp, speed-mlp, fft-mlp: windowed
+# networks; or a fitted baseline such as speed-threshold; looked up in intersection_manager/models/,
+# the detection benchmark's models) or a path to a .safetensors checkpoint / baseline .json.
+# Default stream-lstm: the method with the shortest delay at <= 1 false alarm per nominal car-hour
+# on the benchmark's selection split (README, "Streaming detection"). Every launch file and command
+# that deploys a detector takes this value unless told otherwise.
+model: stream-lstm
+# Windowed models only (a streaming model flags by its alarm, stored in its checkpoint):
+# detection threshold Z_bar on the model's probability; a vehicle with probability >= Z_bar is
 # flagged unsafe [-]. Default 0.5.
 threshold: 0.5
-# Window length L: poses per window; must match the model [poses]. Default 20.
+# Windowed models only: window length L, poses per window; must match the model [poses]. Default 20.
 L: 20
 # Pose sampling rate of the windows; must match the model [Hz]. Default 2.0.
 rate_hz: 2.0
@@ -42,13 +45,13 @@ quaternion_tolerance: 0.01
 stale_s: 1.0
 # A vehicle with no accepted pose for this long is forgotten (buffer and counters dropped) [s]. Default 30.0.
 forget_s: 30.0
-# Hysteresis: a flagged vehicle is cleared only after its probability has been below Z_bar for
+# Windowed models only. Hysteresis: a flagged vehicle is cleared only after its probability has been below Z_bar for
 # this many consecutive ticks [ticks]. Default 4 (2 s at 2 Hz).
 clear_after_ticks: 4
-# Within this distance of the intersection box estimates neither raise nor clear a flag: the models
+# Windowed models only. Within this distance of the intersection box estimates neither raise nor clear a flag: the models
 # never saw windows there (removed from training, as in the paper) [m]. Default 0.5; 0 disables it.
 hold_near_box_m: 0.5
-# A window whose car travelled less than this (standing at a line or in a queue) neither raises
+# Windowed models only. A window whose car travelled less than this (standing at a line or in a queue) neither raises
 # nor clears a flag: standing still shows no driving behaviour to judge [m]. Default 0.5; 0 disables it.
 min_travel_m: 0.5
 # Warnings are sent while a flagged vehicle is within this distance of the intersection box (it can
@@ -57,12 +60,12 @@ threat_distance_m: 3.0
 # A flagged vehicle without an estimate (mocap lost, buffer refilling after a dropout) stays
 # flagged for this many ticks [ticks]. Default 20 (10 s at 2 Hz, the time to refill L = 20 poses).
 absent_hold_ticks: 20
-# A window whose car moved less than stopped_travel_m in its last stopped_s (it is standing now:
+# Windowed models only. A window whose car moved less than stopped_travel_m in its last stopped_s (it is standing now:
 # waiting after a warning or in a queue away from the stop line) counts as standing too [s, m].
 # Defaults 2.0 s and 0.1 m (cruising covers 0.6 m in 2 s); stopped_travel_m 0 disables it.
 stopped_s: 2.0
 stopped_travel_m: 0.1
-# A flag held through standing windows (see min_travel_m) is cleared after this many consecutive
+# Windowed models only. A flag held through standing windows (see min_travel_m) is cleared after this many consecutive
 # standing ticks: a car that is not moving endangers nobody, and a flagged car gets no reservation,
 # so a false flag on a waiting car would hold it for ever [ticks]. Default 20 (10 s at 2 Hz); 0 = never.
 standing_clear_ticks: 20

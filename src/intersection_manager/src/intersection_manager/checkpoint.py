@@ -13,6 +13,8 @@ of an unknown model type, with architecture keys the model type does not have, w
 not match the declared architecture, with NaN/inf weights or normalization statistics (every
 probability would be NaN, which compares as "safe"), or whose L / rate does not match what the
 caller expects, is refused with a :class:`CheckpointError` naming it.
+A streaming network (:mod:`intersection_manager.streaming`) has ``"features"`` (step-feature
+statistics) and ``"alarm"`` (its calibrated CUSUM rule) instead of ``preprocessing`` and ``L``.
 Baselines are json files (:mod:`intersection_manager.baselines`).
 """
 from __future__ import annotations
@@ -32,6 +34,7 @@ from intersection_manager.baselines import BASELINE_KINDS, ThresholdBaseline
 from intersection_manager.models import (ARCH_KEYS, DISPLAY_NAMES, FEATURIZER_OF, MODEL_KINDS, build_model,
                                          count_parameters)
 from intersection_manager.preprocessing import Preprocessor, check_windows
+from intersection_manager.streaming import STREAM_KINDS
 
 CHECKPOINT_FORMAT = "minicity-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -62,8 +65,6 @@ class Detector(Protocol):
 def save_checkpoint(path, model: torch.nn.Module, kind: str, architecture: dict,
                     preprocessor: Preprocessor, data_sha256: str, training: dict | None = None) -> Path:
     """Write ``model`` and its metadata to the safetensors file ``path`` (atomically)."""
-    from safetensors.torch import save_file
-
     if kind not in MODEL_KINDS:
         raise ValueError(f"unknown model type {kind!r}")
     if not preprocessor.fitted:
@@ -73,13 +74,57 @@ def save_checkpoint(path, model: torch.nn.Module, kind: str, architecture: dict,
             "L": preprocessor.L, "rate_hz": preprocessor.rate_hz, "data_sha256": str(data_sha256),
             "n_params": count_parameters(model), "torch_version": torch.__version__,
             "training": training or {}}
+    return _write(path, model, meta)
+
+
+def save_stream_checkpoint(path, model: torch.nn.Module, kind: str, architecture: dict, features,
+                           alarm, data_sha256: str, training: dict | None = None) -> Path:
+    """Write a streaming network (:mod:`intersection_manager.streaming`) with its step-feature
+    statistics and its calibrated CUSUM alarm."""
+    if kind not in STREAM_KINDS:
+        raise ValueError(f"unknown streaming model type {kind!r}")
+    if not features.fitted:
+        raise ValueError("save_stream_checkpoint: the step features have no fitted statistics")
+    meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": kind,
+            "architecture": architecture, "features": features.to_dict(), "alarm": alarm.to_dict(),
+            "rate_hz": features.rate_hz, "data_sha256": str(data_sha256), "n_params": count_parameters(model),
+            "torch_version": torch.__version__, "training": training or {}}
+    return _write(path, model, meta)
+
+
+@dataclass
+class LoadedStreamCheckpoint:
+    model: torch.nn.Module
+    features: object      # streaming.StepFeatures
+    alarm: object         # streaming.CusumRule
+    meta: dict
+
+
+def load_stream_checkpoint(path, expected_rate_hz: float | None = None) -> LoadedStreamCheckpoint:
+    """Load a checkpoint written by :func:`save_stream_checkpoint`; refuse anything inconsistent."""
+    from intersection_manager.streaming import CusumRule, StepFeatures, build_stream_model
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)})
-    os.replace(tmp, path)
-    return path
+    meta = read_checkpoint_metadata(path)
+    kind = meta.get("kind")
+    if kind not in STREAM_KINDS:
+        raise CheckpointError(f"{path}: not a streaming model (kind {kind!r}; expected one of {', '.join(STREAM_KINDS)})")
+    try:
+        features = StepFeatures.from_dict(meta["features"], f"{path}: features")
+        alarm = CusumRule(**meta["alarm"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: invalid feature or alarm metadata: {exc}") from None
+    if not features.fitted:
+        raise CheckpointError(f"{path}: step features have no statistics")
+    if expected_rate_hz is not None and abs(features.rate_hz - float(expected_rate_hz)) > 1e-9:
+        raise CheckpointError(f"{path}: model expects poses at {features.rate_hz} Hz, caller uses {expected_rate_hz} Hz")
+    architecture = meta.get("architecture", {})
+    try:
+        model = build_stream_model(kind, **(architecture if isinstance(architecture, dict) else {}))
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: invalid architecture {architecture!r}: {exc}") from None
+    _load_weights(path, model, kind, architecture, meta)
+    return LoadedStreamCheckpoint(model.eval(), features, alarm, meta)
 
 
 @dataclass
@@ -115,11 +160,48 @@ def read_checkpoint_metadata(path) -> dict:
     return meta
 
 
+def _finite_weights(path: Path) -> dict:
+    """The tensors of a safetensors file, refused if unreadable or not finite."""
+    from safetensors.torch import load_file
+
+    try:
+        state = load_file(str(path))
+    except Exception as exc:
+        raise CheckpointError(f"{path}: cannot read the weights (truncated or corrupt?): {exc}") from None
+    non_finite = sorted(k for k, t in state.items() if t.is_floating_point() and not torch.isfinite(t).all())
+    if non_finite:
+        raise CheckpointError(f"{path}: non-finite (NaN/inf) weights in {non_finite}; refusing a model whose "
+                              f"probabilities would be NaN")
+    return state
+
+
+def _load_weights(path: Path, model: torch.nn.Module, kind: str, architecture, meta: dict) -> None:
+    """The file's finite weights into ``model``, which must match them and the declared parameter count."""
+    try:
+        model.load_state_dict(_finite_weights(path), strict=True)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: weights do not match a {kind} model with architecture {architecture}: "
+                              f"{exc}") from None
+    n_params = count_parameters(model)
+    if meta.get("n_params") != n_params:
+        raise CheckpointError(f"{path}: declares {meta.get('n_params')} parameters, model has {n_params}")
+
+
+def _write(path, model: torch.nn.Module, meta: dict) -> Path:
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)})
+    os.replace(tmp, path)
+    return path
+
+
 def load_checkpoint(path, expected_L: int | None = None,
                     expected_rate_hz: float | None = None) -> LoadedCheckpoint:
     """Load a checkpoint written by :func:`save_checkpoint`; refuse anything inconsistent."""
-    from safetensors.torch import load_file
-
     path = Path(path)
     meta = read_checkpoint_metadata(path)
     kind = meta.get("kind")
@@ -153,22 +235,7 @@ def load_checkpoint(path, expected_L: int | None = None,
         model = build_model(kind, L, **architecture)
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: invalid architecture {architecture}: {exc}") from None
-    try:
-        state = load_file(str(path))
-    except Exception as exc:
-        raise CheckpointError(f"{path}: cannot read the weights (truncated or corrupt?): {exc}") from None
-    non_finite = sorted(k for k, t in state.items() if t.is_floating_point() and not torch.isfinite(t).all())
-    if non_finite:
-        raise CheckpointError(f"{path}: non-finite (NaN/inf) weights in {non_finite}; refusing a model whose "
-                              f"probabilities would be NaN")
-    try:
-        model.load_state_dict(state, strict=True)
-    except RuntimeError as exc:
-        raise CheckpointError(f"{path}: weights do not match a {kind} model with architecture "
-                              f"{meta.get('architecture')}: {exc}") from None
-    n_params = count_parameters(model)
-    if meta.get("n_params") != n_params:
-        raise CheckpointError(f"{path}: declares {meta.get('n_params')} parameters, model has {n_params}")
+    _load_weights(path, model, kind, architecture, meta)
     model.eval()
     return LoadedCheckpoint(model, pre, meta)
 
@@ -229,12 +296,19 @@ class NetworkDetector:
 
 
 def shipped_model_files(models_dir=None) -> list[Path]:
-    """Shipped network checkpoints and fitted baselines (``*.safetensors``, ``*.json``), sorted."""
+    """Shipped windowed network checkpoints and fitted baselines (``*.safetensors``, ``*.json``),
+    sorted; the streaming networks (``stream-*``) are :func:`shipped_stream_model_files`."""
     d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
     if not d.is_dir():
         return []
     baselines = [p for p in d.glob("*.json") if not p.name.endswith(".history.json")]   # not training logs
-    return sorted([*d.glob("*.safetensors"), *baselines])
+    return sorted(p for p in [*d.glob("*.safetensors"), *baselines] if not p.name.startswith("stream-"))
+
+
+def shipped_stream_model_files(models_dir=None) -> list[Path]:
+    """Shipped streaming network checkpoints (``stream-*.safetensors``), sorted."""
+    d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
+    return sorted(d.glob("stream-*.safetensors")) if d.is_dir() else []
 
 
 def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz: float | None = None,
@@ -275,6 +349,16 @@ def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz:
         if expected_rate_hz is not None and abs(detector.rate_hz - float(expected_rate_hz)) > 1e-9:
             raise CheckpointError(f"{path}: baseline expects {detector.rate_hz} Hz, caller uses {expected_rate_hz} Hz")
         return detector
+    if read_checkpoint_metadata(path).get("kind") in STREAM_KINDS:
+        from intersection_manager.streaming import StreamingDetector
+
+        loaded = load_stream_checkpoint(path, expected_rate_hz)
+        if map_name is not None and str(map_name) != loaded.features.map_name:
+            from minicity_common.map import load_map
+
+            load_map(str(map_name))
+            loaded.features = replace(loaded.features, map_name=str(map_name))
+        return StreamingDetector(loaded.model, loaded.features, loaded.alarm, loaded.meta["kind"], loaded.meta)
     loaded = load_checkpoint(path, expected_L, expected_rate_hz)
     preprocessor = loaded.preprocessor
     trained_map_name = preprocessor.map_name

@@ -221,7 +221,10 @@ class DetectorStep:
 
     @classmethod
     def from_params(cls, detector, params: OnlineDetectorParams, vehicles, city_map=None) -> "DetectorStep":
-        return cls(OnlineDetector.from_params(detector, params, city_map), vehicles, params.frame_id,
+        online = OnlineDetector
+        if getattr(detector, "streaming", False):
+            from intersection_manager.stream_online import StreamingOnlineDetector as online
+        return cls(online.from_params(detector, params, city_map), vehicles, params.frame_id,
                    params.quaternion_tolerance, params.watch_radius_m if city_map is not None else 0.0)
 
     def check(self, pose: MocapPose) -> str:

@@ -32,7 +32,7 @@ BOX_SAMPLE_M = 0.01     # m, sampling of the box boundary for distances to it
 class OnlineDetectorParams:
     """Parameters of the online detector (documented in config/failure_detector.yaml)."""
 
-    model: str = "cfc"
+    model: str = "stream-lstm"
     threshold: float = 0.5
     L: int = 20
     rate_hz: float = 2.0

@@ -277,6 +277,17 @@ class PoseWindowBuffer:
         """True once the current segment has at least L samples."""
         return self._count >= self.L
 
+    @property
+    def count(self) -> int:
+        """Samples of the current segment the ring holds (at most L)."""
+        return self._count
+
+    def recent(self, m: int) -> np.ndarray:
+        """The last ``min(m, count)`` samples [m', 3], oldest first (a copy)."""
+        m = min(int(m), self._count)
+        idx = [(self._head - m + i) % self.L for i in range(m)]
+        return self._ring[idx].copy()
+
     def window(self) -> np.ndarray | None:
         """The last L samples [L, 3] (oldest first, a copy), or None until there are L."""
         if self._count < self.L:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from minicity_learning.benchmark import poisson_interval  # noqa: F401 (re-exported for the CLI and tests)
+
 
 def flag_episodes(estimates) -> dict:
     """{vehicle: number of flag episodes} from ``BatchCityResult.estimates``."""
@@ -25,16 +27,6 @@ def flag_episodes(estimates) -> dict:
         f = np.array([ticks[t] for t in sorted(ticks)], bool)
         out[v] = int((f & ~np.r_[False, f[:-1]]).sum())
     return out
-
-
-def poisson_interval(k: int, exposure: float, level: float = 0.95) -> tuple:
-    """Exact (Garwood) ``level`` interval of a Poisson rate from ``k`` events in ``exposure``."""
-    from scipy.stats import chi2
-
-    tail = (1.0 - level) / 2.0
-    lo = 0.0 if k == 0 else chi2.ppf(tail, 2 * k) / 2.0
-    hi = chi2.ppf(1.0 - tail, 2 * k + 2) / 2.0
-    return float(lo / exposure), float(hi / exposure)
 
 
 _DETECTOR = None      # the detector of a pool's sessions, inherited by the forked workers

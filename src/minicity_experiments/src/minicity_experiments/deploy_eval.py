@@ -80,7 +80,7 @@ def score_session(bag, city_map, estimate_topics: dict, L: int = 20, window_rate
     span = (L - 1) / window_rate_hz
     near_cache = {vid: city_map.near_intersection_many(s.poses[:, :2], margin_m) for vid, s in mocap.items()}
     for label, topics in estimate_topics.items():
-        merged = {}                              # (vehicle, scoring tick) -> (t, probability, threshold)
+        merged = {}                              # (vehicle, scoring tick) -> (t, largest probability, any unsafe)
         for topic in [topics] if isinstance(topics, str) else list(topics):
             if topic not in contents.topics:
                 continue
@@ -89,10 +89,14 @@ def score_session(bag, city_map, estimate_topics: dict, L: int = 20, window_rate
                 if abs(t * rate_hz - round(t * rate_hz)) > 1e-3:
                     continue                     # keep the estimates on the scoring grid
                 key = (msg.vehicle_id, int(round(t * rate_hz)))
+                # a streaming detector (window_length 0) decides by its alarm, not by P >= threshold
+                decided = bool(msg.unsafe) if msg.window_length == 0 else msg.probability >= msg.threshold
                 if key not in merged or msg.probability > merged[key][1]:
-                    merged[key] = (t, float(msg.probability), float(msg.threshold))
+                    merged[key] = (t, float(msg.probability), merged.get(key, (0, 0, False))[2] or decided)
+                else:
+                    merged[key] = (*merged[key][:2], merged[key][2] or decided)
         scored = []
-        for (vid, _), (t, probability, threshold) in sorted(merged.items(), key=lambda kv: (kv[1][0], kv[0][0])):
+        for (vid, _), (t, probability, decided) in sorted(merged.items(), key=lambda kv: (kv[1][0], kv[0][0])):
             if vid not in labels or labels[vid].mode_at(t) < 0:
                 continue                         # no ground truth for this vehicle at t
             mode = MODES[int(labels[vid].mode_at(t))]
@@ -109,7 +113,7 @@ def score_session(bag, city_map, estimate_topics: dict, L: int = 20, window_rate
             if not why and any(abs(t - tc) <= collision_exclusion_s and vid in (a, b)
                                for tc, a, b in session.collisions):
                 why = "collision"
-            scored.append(ScoredEstimate(t, vid, mode, probability, bool(probability >= threshold), why))
+            scored.append(ScoredEstimate(t, vid, mode, probability, bool(decided), why))
         session.estimates[label] = scored
     return session
 
@@ -179,3 +183,46 @@ def plot_timeline(session: Session, label: str, out_png, title=None):
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return out_png
+
+
+def flag_report(bag, estimate_topics) -> dict:
+    """Per car of a recorded session: its mode, flag episodes (a car is flagged at an estimate time
+    when any intersection computer's estimate says so; every flagged time after an unflagged one,
+    or the car's first, starts an episode), the active warnings its flag caused (messages, and
+    their recipients), and for a failing car the delay from its failure's onset to its first flag
+    (None: never flagged after the onset) and from the first estimate after the onset (a car is
+    only watched near an intersection)."""
+    contents = read_bag(bag, pose_topics=lambda topic: False)
+    labels = contents.labels
+    flagged = {}                                   # vehicle -> {stamp: flagged by any computer}
+    for topic in estimate_topics:
+        if topic not in contents.topics:
+            continue
+        for _, msg in read_messages(bag, topic):
+            ticks = flagged.setdefault(msg.vehicle_id, {})
+            t = round(_stamp(msg), 3)
+            ticks[t] = ticks.get(t, False) or bool(msg.unsafe)
+    caused = {}
+    for topic in sorted(t for t in contents.topics if t.endswith("/intersection_warning")):
+        for _, msg in read_messages(bag, topic):
+            if msg.active:
+                for vid in msg.flagged_vehicles:
+                    caused.setdefault(vid, []).append(msg.recipient)
+    out = {}
+    for vid in sorted(set(labels) | set(flagged)):
+        ticks = flagged.get(vid, {})
+        times = sorted(ticks)
+        f = np.array([ticks[t] for t in times], bool)
+        episodes = int((f & ~np.r_[False, f[:-1]]).sum()) if len(f) else 0
+        tl = labels.get(vid)
+        unsafe_t = tl.t[tl.unsafe] if tl is not None else np.empty(0)
+        onset = float(unsafe_t[0]) if len(unsafe_t) else None
+        first = next((t for t, v in zip(times, f) if v and onset is not None and t >= onset), None)
+        seen = next((t for t in times if onset is not None and t >= onset), None)
+        out[vid] = {"mode": MODES[int(tl.mode[-1])] if tl is not None else "?", "flag_episodes": episodes,
+                    "estimates": len(times), "warnings_caused": len(caused.get(vid, [])),
+                    "warned": sorted(set(caused.get(vid, []))), "onset_t": onset,
+                    "delay_s": None if first is None else round(first - onset, 2),
+                    "delay_watched_s": None if first is None or seen is None else round(first - seen, 2)}
+    return out
+

@@ -271,6 +271,16 @@ def column_masks(y, mode, run, runs: dict, cfg: BenchmarkConfig) -> dict:
     return masks
 
 
+def poisson_interval(k: int, exposure: float, level: float = 0.95) -> tuple:
+    """Exact (Garwood) ``level`` interval of a Poisson rate from ``k`` events in ``exposure``."""
+    from scipy.stats import chi2
+
+    tail = (1.0 - level) / 2.0
+    lo = 0.0 if k == 0 else chi2.ppf(tail, 2 * k) / 2.0
+    hi = chi2.ppf(1.0 - tail, 2 * k + 2) / 2.0
+    return float(lo / exposure), float(hi / exposure)
+
+
 def bootstrap_weights(n_runs: int, n_boot: int, seed: int) -> np.ndarray:
     """[B, R] how often each run is drawn in each of B resamples (runs drawn with replacement)."""
     rng = np.random.default_rng(seed)

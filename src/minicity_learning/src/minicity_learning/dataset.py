@@ -5,7 +5,7 @@ Pipeline (each step prints and saves a summary in the output dir):
   windows  resample at ``rate_hz``, sliding windows of ``L`` (windows), label each window
            (dropped: unlabelled, spanning a label change, any pose near an intersection)
   split    train/val/test BY RUN (one bag x one vehicle), stratified by the run's mode, seeded
-  write    manifest.json + train/val/test.npz, cached by inputs' hashes + params
+  write    manifest.json + train/val/test.npz (+ the runs' continuous tracks), cached by inputs' hashes + params
 
 The on-disk format (arrays, manifest, hashes, readers) is :mod:`minicity_learning.dataset_format`.
 """
@@ -26,8 +26,8 @@ from failure_injection.modes import MODES, is_unsafe
 from intersection_manager.windows import resample, sliding_windows, window_end_indices
 from minicity_common.params import load_params_yaml
 from minicity_learning.bagio import BagReadError, normalize_topic, read_bag
-from minicity_learning.dataset_format import (SPLITS, VERSION, empty_split, sha256_file, verified_manifest,
-                                              write_dataset)
+from minicity_learning.dataset_format import (SPLITS, VERSION, empty_split, empty_tracks, sha256_file,
+                                              verified_manifest, write_dataset)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "dataset.yaml"
 
@@ -104,6 +104,7 @@ class Run:
     t_end: np.ndarray
     hours: float
     id: int = -1
+    segments: list = field(default_factory=list)   # [(t [M], poses [M, 3], mode [M])]: the continuous tracks
 
     @property
     def dominant_mode(self) -> int:
@@ -193,8 +194,10 @@ def make_windows(bag, digest, car, stream, timeline, params: DatasetParams, near
     dropped["poses_implausible_jump"] += gate["implausible_jump"]
     dropped["dropouts"] += gate["bridged"] + gate["gaps"]        # every step > max_gap_s
     dropped["dropouts_bridged"] += gate["bridged"]
+    tracks = []
     for t2, p2 in segments:
         hours += (t2[-1] - t2[0]) / 3600.0
+        tracks.append((t2, p2, timeline.mode_at(t2)))
         if len(t2) < L:
             dropped["samples_in_short_segments"] += len(t2)
             continue
@@ -218,7 +221,7 @@ def make_windows(bag, digest, car, stream, timeline, params: DatasetParams, near
     X = np.concatenate(xs) if xs else np.empty((0, L, 3), np.float32)
     mode = np.concatenate(modes) if modes else np.empty(0, np.uint8)
     t_end = np.concatenate(ends) if ends else np.empty(0)
-    return Run(bag, digest, car, X, mode, t_end, hours)
+    return Run(bag, digest, car, X, mode, t_end, hours, segments=tracks)
 
 
 def split_runs(runs: list, fractions: dict, seed: int) -> dict:
@@ -270,9 +273,22 @@ def _stack(runs: list, L: int) -> dict:
     }
 
 
+def _stack_tracks(runs: list) -> dict:
+    parts = [(r.id, t, p, m) for r in runs for t, p, m in r.segments]
+    if not parts:
+        return empty_tracks()
+    return {
+        "poses": np.concatenate([p for _, _, p, _ in parts]).astype(np.float32),
+        "t": np.concatenate([t for _, t, _, _ in parts]),
+        "mode": np.concatenate([m for _, _, _, m in parts]).astype(np.int8),
+        "run": np.concatenate([np.full(len(t), rid, np.int32) for rid, t, _, _ in parts]),
+        "segment": np.concatenate([np.full(len(t), i, np.int32) for i, (_, t, _, _) in enumerate(parts)]),
+    }
+
+
 def _cache_key(inputs: list, params: dict) -> str:
-    blob = json.dumps({"version": VERSION, "inputs": sorted(i["sha256"] for i in inputs), "params": params},
-                      sort_keys=True)
+    blob = json.dumps({"version": VERSION, "tracks": True, "inputs": sorted(i["sha256"] for i in inputs),
+                       "params": params}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -339,6 +355,7 @@ def build_dataset(bags, out_dir, params: DatasetParams | None = None, near_inter
 
     splits = split_runs(runs, params.split_fractions, params.seed)
     arrays = {s: _stack(splits[s], int(params.L)) for s in SPLITS}
+    tracks = {s: _stack_tracks(sorted(splits[s], key=lambda r: r.id)) for s in SPLITS}
     counts = {s: {m: int((arrays[s]["mode"] == i).sum()) for i, m in enumerate(MODES)} for s in SPLITS}
     runs_info = {s: [{"run": r.id, "file": r.file, "vehicle": r.vehicle, "mode": MODES[r.dominant_mode],
                       "windows": int(len(r.mode)), "hours": round(r.hours, 5)}
@@ -349,7 +366,7 @@ def build_dataset(bags, out_dir, params: DatasetParams | None = None, near_inter
 
     manifest = write_dataset(out_dir, arrays, params.L, params.rate_hz, {
         "inputs": inputs, "params": params_dict, "counts": counts, "runs": runs_info, "skipped": skipped,
-        "dropped": dict(dropped), "cache_key": key})
+        "dropped": dict(dropped), "cache_key": key}, tracks=tracks)
     summary.step("write", {"dir": str(out_dir), "sha256": manifest["sha256"],
                            "windows": int(sum(len(a["y"]) for a in arrays.values())),
                            "seconds": round(time.perf_counter() - t0, 2), "skipped": len(skipped)})

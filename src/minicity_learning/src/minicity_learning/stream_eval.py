@@ -1,0 +1,207 @@
+"""Delay against false alarms on a dataset split's continuous tracks, streaming and windowed alike.
+
+Every method turns a split's tracks into one score per sample, then into alarms:
+
+- a streaming network (``stream-*`` checkpoint): its logit per sample, from a zero state at the
+  start of each segment; alarms by its own calibrated CUSUM rule (the deployed operating point);
+- a windowed network or baseline (the paper's formulation): the probability of the window of the
+  last L samples, at every sample with L samples behind it in its segment (near intersections
+  too, as the node sees them); alarms when it reaches the detector's threshold (0.5 for networks).
+
+Tracks are cut as the intersection computers watch them (:func:`minicity_learning.tracks.watched_tracks`:
+per box, each stretch within its watch radius starts from a zero state), so the figures include the
+cold starts a computer makes when a car enters its radius.
+
+The curve: the alarm threshold swept (CUSUM threshold at the calibrated drift; the probability
+threshold for windowed methods), each point giving false alarms per nominal car-hour and the median
+and p90 delay from onset (:func:`minicity_learning.tracks.alarm_figures`). The headline is the
+delay at the lowest threshold with at most ``fa_per_hour`` false alarms per nominal car-hour.
+Run-bootstrap 95 % intervals of the operating point's per-step accuracy; false-alarm counts carry a
+Poisson (Garwood) 95 % interval.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from intersection_manager.streaming import CusumRule
+from minicity_learning.benchmark import poisson_interval
+from minicity_learning.dataset_format import load_manifest, load_tracks, track_segments
+from minicity_learning.tracks import TrackRows, alarm_figures, alarms, score_rows, track_rows, watched_tracks
+
+
+def windowed_scores(detector, tracks: dict, rows: TrackRows) -> np.ndarray:
+    """The windowed detector's probability at every row (NaN before L samples in the segment)."""
+    from intersection_manager.windows import sliding_windows
+
+    L = int(detector.L)
+    out = np.full(len(rows.t), np.nan)
+    segs = [(a, b) for a, b in track_segments(tracks) if b - a >= 2]
+    for (a, b), (ra, rb) in zip(segs, rows.bounds):
+        if b - a < L:
+            continue
+        X = sliding_windows(tracks["poses"][a:b].astype(np.float64), L)      # windows ending at samples L-1..
+        p = np.asarray(detector.predict_proba(X), float)
+        out[ra + L - 2:rb] = p                # row r is sample r+1 of its segment
+    return out
+
+
+def _threshold_alarms(scores, threshold: float) -> np.ndarray:
+    return np.nan_to_num(scores, nan=-np.inf) >= threshold
+
+
+def curve(alarm_of, thresholds, rows: TrackRows) -> list:
+    out = []
+    for h in thresholds:
+        fig = alarm_figures(alarm_of(float(h)), rows)
+        out.append({"threshold": float(h), "false_alarms": fig["false_alarms"],
+                    "false_alarms_per_hour": fig["false_alarms_per_hour"], "median_delay_s": fig["median_delay_s"],
+                    "p90_delay_s": fig["p90_delay_s"], "detected": fig["detected"], "missed": fig["missed"]})
+    return out
+
+
+def at_rate(points: list, fa_per_hour: float) -> dict | None:
+    """The point of lowest threshold with at most ``fa_per_hour`` false alarms per nominal hour."""
+    ok = [p for p in points if p["false_alarms_per_hour"] <= fa_per_hour]
+    return min(ok, key=lambda p: p["threshold"]) if ok else None
+
+
+def bootstrap_accuracy(correct, run, n_boot: int, seed: int) -> tuple:
+    """95 % run-bootstrap interval of the mean of ``correct`` (bool per row)."""
+    if n_boot <= 0 or len(correct) == 0:
+        return math.nan, math.nan
+    runs, inv = np.unique(run, return_inverse=True)
+    n_ok = np.bincount(inv, weights=correct.astype(float), minlength=len(runs))
+    n = np.bincount(inv, minlength=len(runs)).astype(float)
+    W = np.random.default_rng(seed).multinomial(len(runs), np.full(len(runs), 1.0 / len(runs)), size=n_boot)
+    acc = (W @ n_ok) / np.maximum(W @ n, 1.0)
+    return float(np.percentile(acc, 2.5)), float(np.percentile(acc, 97.5))
+
+
+def evaluate_method(name: str, detector, tracks: dict, rows: TrackRows, fa_per_hour: float = 1.0,
+                    n_boot: int = 1000, seed: int = 0) -> dict:
+    """Operating point, curve and headline of one method (module doc)."""
+    if getattr(detector, "streaming", False):
+        logits = score_rows(detector.model, detector.features, rows).astype(float)
+        rule = detector.alarm
+        operating = alarms(rule, logits, rows)
+        thresholds = np.geomspace(0.25, 400.0, 48)
+        points = curve(lambda h: alarms(CusumRule(rule.drift, h, rule.cap), logits, rows), thresholds, rows)
+        rule_text = f"CUSUM drift {rule.drift:g}, threshold {rule.threshold:.3g} (calibrated on val)"
+    else:
+        scores = windowed_scores(detector, tracks, rows)
+        threshold = float(getattr(detector, "threshold", 0.5))
+        operating = _threshold_alarms(scores, threshold)
+        finite = scores[np.isfinite(scores)]
+        grid = np.unique(np.concatenate([np.linspace(0.05, 0.95, 19), 1 - np.geomspace(1e-5, 0.05, 20),
+                                         np.quantile(finite, np.linspace(0.9, 1.0, 21)) if len(finite) else []]))
+        points = curve(lambda h: _threshold_alarms(scores, h), grid, rows)
+        rule_text = f"probability >= {threshold:g} (the detector's threshold)"
+    fig = alarm_figures(operating, rows)
+    lab = rows.labelled
+    correct = operating[lab] == rows.unsafe[lab]
+    lo, hi = bootstrap_accuracy(correct, rows.run[lab], n_boot, seed)
+    h = fig["nominal_hours"]
+    fa_ci = list(poisson_interval(fig["false_alarms"], h)) if h else [math.nan, math.nan]
+    headline = at_rate(points, fa_per_hour)
+    return {"name": name, "rule": rule_text, "operating_point": {
+        **{k: v for k, v in fig.items() if k != "delays_s"},
+        "false_alarms_per_hour_ci95": fa_ci,
+        "accuracy_ci95": [lo, hi]}, "curve": points, "fa_per_hour": fa_per_hour, "at_rate": headline}
+
+
+def load_method(spec: str, models_dir=None, map_name: str | None = None):
+    """A streaming checkpoint (path or shipped name of a stream-* kind) or any windowed detector."""
+    from intersection_manager.checkpoint import load_detector
+
+    return load_detector(spec, models_dir=models_dir, map_name=map_name)
+
+
+def evaluate_streams(dataset_dir, specs, split: str = "test", fa_per_hour: float = 1.0, n_boot: int = 1000,
+                     models_dir=None, seed: int = 0, watch_radius_m: float | None = None, echo=print) -> dict:
+    """Every method of ``specs`` on the split's tracks as the intersection computers watch them
+    (``watch_radius_m``: None = failure_detector.yaml's, 0 = whole tracks); the report dict."""
+    from intersection_manager.streaming import StepFeatures
+    from minicity_common.map import load_map
+    from minicity_learning.stream_training import deployed_watch_radius
+
+    manifest = load_manifest(dataset_dir)
+    map_name = manifest.get("params", {}).get("map_name", "minicity")
+    radius = deployed_watch_radius(watch_radius_m)
+    detectors = [(spec, load_method(spec, models_dir, map_name)) for spec in specs]   # all refused before work
+    tracks = watched_tracks(load_tracks(dataset_dir, split), load_map(map_name), radius)
+    rows = track_rows(tracks, StepFeatures(map_name, float(manifest["rate_hz"])))
+    methods = []
+    for spec, det in detectors:
+        name = getattr(det, "name", str(spec))
+        echo(f"[stream-eval] {name} on {split} ({len(rows.t)} samples)")
+        methods.append(evaluate_method(name, det, tracks, rows, fa_per_hour, n_boot, seed))
+    nominal_h = float((rows.mode == 0).sum()) / rows.rate_hz / 3600.0
+    return {"split": split, "watch_radius_m": radius, "samples": int(len(rows.t)), "nominal_hours": nominal_h,
+            "failing_runs": len(rows.onsets()), "fa_per_hour": fa_per_hour, "methods": methods}
+
+
+def _f(v, digits=1):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
+
+
+def markdown(report: dict, title: str = "Delay against false alarms on the test split's tracks") -> str:
+    rate = report["fa_per_hour"]
+    lines = [f"## {title}", "",
+             f"{report['samples']} samples at 2 Hz (within {report['watch_radius_m']:g} m of an intersection box, each "
+             f"computer's stretch from its own start; 0 m: whole tracks), {report['nominal_hours']:.2f} nominal car-hours, "
+             f"{report['failing_runs']} failing runs. Delay from the failure's onset to the first alarm; a "
+             f"missed run counts as never (infinite) in the median and p90.", "",
+             "| method | operating point | accuracy [%] (95 % CI) | false alarms / nominal h (95 % CI) | median / p90 delay [s] | missed | "
+             f"delay at <= {rate:g} false alarm / h: median / p90 [s] (missed) |",
+             "|---|---|---|---|---|---|---|"]
+    for m in report["methods"]:
+        o, a = m["operating_point"], m["at_rate"]
+        lo, hi = o["accuracy_ci95"]
+        flo, fhi = o["false_alarms_per_hour_ci95"]
+        head = (f"{_f(a['median_delay_s'])} / {_f(a['p90_delay_s'])} ({a['missed']})" if a else "not reached")
+        lines.append(f"| {m['name']} | {m['rule']} | {100 * o['accuracy']:.1f} ({_f(100 * lo)}-{_f(100 * hi)}) | "
+                     f"{o['false_alarms']} = {_f(o['false_alarms_per_hour'], 2)} ({_f(flo, 2)}-{_f(fhi, 2)}) | "
+                     f"{_f(o['median_delay_s'])} / {_f(o['p90_delay_s'])} | {o['missed']}/{o['failing_runs']} | {head} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(report: dict, path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for m in report["methods"]:
+        pts = sorted((p["false_alarms_per_hour"], p["median_delay_s"]) for p in m["curve"]
+                     if math.isfinite(p["median_delay_s"]))
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=".", label=m["name"])
+    ax.axvline(report["fa_per_hour"], color="grey", ls=":", lw=1)
+    ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_xlabel("false alarms per nominal car-hour")
+    ax.set_ylabel("median delay from onset [s]")
+    ax.set_title(f"Delay against false alarms ({report['split']} split)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def write_report(report: dict, out_dir, stem: str = "stream_eval") -> list:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.md"]
+    paths[0].write_text(json.dumps(report, indent=1) + "\n")
+    paths[1].write_text(markdown(report))
+    paths.append(plot_curves(report, out_dir / f"{stem}_delay_vs_false_alarms.png"))
+    return paths
+

@@ -1,0 +1,159 @@
+"""Continuous tracks of a dataset split as streaming-detector inputs, and the alarm figures on them.
+
+One row per sample that has a previous sample in its segment (:class:`StepFeatures` needs two), in
+the split's order. The figures of an alarm sequence (one bool per row):
+
+- false alarms: alarms raised on a nominal row (a nominal car, or a failing car before its onset),
+  per hour of nominal rows (``1 / rate_hz`` s each);
+- delay: per failing run, the time from its onset (its first unsafe row) to the first alarmed row
+  at or after it; a run never alarmed after its onset is missed and counts as an infinite delay in
+  the median and p90;
+- per-step accuracy: alarmed == unsafe over labelled rows.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from intersection_manager.streaming import StepFeatures, alarm_onsets
+from minicity_learning.dataset_format import track_segments
+
+
+@dataclass
+class TrackRows:
+    raw: np.ndarray          # [N, F] unstandardized step features
+    t: np.ndarray            # [N] s
+    mode: np.ndarray         # [N] int, -1 unlabelled
+    run: np.ndarray          # [N]
+    bounds: list             # [(start, stop)] rows of each segment
+    rate_hz: float
+
+    @property
+    def unsafe(self) -> np.ndarray:
+        return self.mode > 0
+
+    @property
+    def labelled(self) -> np.ndarray:
+        return self.mode >= 0
+
+    def onsets(self) -> dict:
+        """run -> time of its first unsafe row (failing runs only)."""
+        out = {}
+        for i in np.flatnonzero(self.unsafe):
+            out.setdefault(int(self.run[i]), float(self.t[i]))
+        return out
+
+
+def track_rows(tracks: dict, features: StepFeatures) -> TrackRows:
+    """The rows of a split's tracks (:func:`minicity_learning.dataset_format.load_tracks`)."""
+    raws, keep, bounds, n = [], [], [], 0
+    for a, b in track_segments(tracks):
+        if b - a < 2:
+            continue
+        raws.append(features.track(tracks["poses"][a:b]))
+        keep.append(np.arange(a + 1, b))
+        bounds.append((n, n + b - a - 1))
+        n += b - a - 1
+    idx = np.concatenate(keep) if keep else np.empty(0, np.int64)
+    raw = np.concatenate(raws) if raws else np.empty((0, 5))
+    return TrackRows(raw, tracks["t"][idx], tracks["mode"][idx].astype(np.int64), tracks["run"][idx],
+                     bounds, features.rate_hz)
+
+
+def score_rows(model, features: StepFeatures, rows: TrackRows, batch: int = 256) -> np.ndarray:
+    """Logits [N] of the model run over every segment from a zero state (segments batched,
+    padded at the end; a padded step never reaches a real one)."""
+    x = features.standardize(rows.raw)
+    out = np.empty(len(x), np.float32)
+    order = sorted(range(len(rows.bounds)), key=lambda i: rows.bounds[i][1] - rows.bounds[i][0])
+    model.eval()
+    with torch.inference_mode():
+        for j in range(0, len(order), batch):
+            group = [rows.bounds[i] for i in order[j:j + batch]]
+            T = max(b - a for a, b in group)
+            xb = np.zeros((len(group), T, x.shape[1]), np.float32)
+            for k, (a, b) in enumerate(group):
+                xb[k, :b - a] = x[a:b]
+            logits, _ = model(torch.from_numpy(xb))
+            logits = logits.numpy()
+            for k, (a, b) in enumerate(group):
+                out[a:b] = logits[k, :b - a]
+    return out
+
+
+def alarms(rule, logits, rows: TrackRows) -> np.ndarray:
+    """bool [N]: the rule's alarm state at every row, each segment from S = 0."""
+    out = np.zeros(len(logits), bool)
+    for a, b in rows.bounds:
+        out[a:b] = rule.path(logits[a:b])[1]
+    return out
+
+
+def alarm_figures(alarmed, rows: TrackRows) -> dict:
+    """False alarms per nominal hour, delays from onset, per-step accuracy (module doc)."""
+    alarmed = np.asarray(alarmed, bool)
+    raised = np.zeros(len(alarmed), bool)
+    for a, b in rows.bounds:
+        raised[a + alarm_onsets(alarmed[a:b])] = True
+    nominal = rows.mode == 0
+    nominal_hours = float(nominal.sum()) / rows.rate_hz / 3600.0
+    false_alarms = int((raised & nominal).sum())
+    delays, missed = [], 0
+    onsets = rows.onsets()
+    for run, onset in onsets.items():
+        hit = np.flatnonzero((rows.run == run) & (rows.t >= onset) & alarmed)
+        if len(hit):
+            delays.append(float(rows.t[hit[0]] - onset))
+        else:
+            missed += 1
+    lab = rows.labelled
+    correct = alarmed[lab] == rows.unsafe[lab]
+    per_class = {}
+    for m in np.unique(rows.mode[lab]):
+        sel = rows.mode[lab] == m
+        per_class[int(m)] = float(correct[sel].mean())
+    d = np.array(delays + [np.inf] * missed)     # a missed run counts as never flagged
+    return {"false_alarms": false_alarms, "nominal_hours": nominal_hours,
+            "false_alarms_per_hour": false_alarms / nominal_hours if nominal_hours else float("nan"),
+            "failing_runs": len(onsets), "detected": len(delays), "missed": missed,
+            "median_delay_s": float(np.median(d)) if len(d) else float("nan"),
+            "p90_delay_s": float(np.percentile(d, 90, method="higher")) if len(d) else float("nan"),
+            "delays_s": delays, "accuracy": float(correct.mean()) if len(correct) else float("nan"),
+            "accuracy_per_mode": per_class}
+
+
+def watched_tracks(tracks: dict, city_map, radius_m: float) -> dict:
+    """The tracks as the intersection computers see them: for every intersection box, each stretch
+    of consecutive samples within ``radius_m`` of it becomes a segment of its own (a computer
+    starts a car's state when it enters its watch radius). A sample near two boxes is in both
+    computers' segments. ``radius_m`` 0: the tracks unchanged (one computer watching everywhere)."""
+    from minicity_common.map import distance_to_polyline, points_in_polygon
+
+    if radius_m <= 0:
+        return tracks
+    parts, seg_id = [], 0
+    xy = tracks["poses"][:, :2].astype(np.float64)
+    for inter in city_map.intersections.values():
+        box = np.asarray(inter.box, float)
+        ring = np.vstack([box, box[:1]])
+        lo, hi = box.min(axis=0) - radius_m, box.max(axis=0) + radius_m
+        near = np.all((xy >= lo) & (xy <= hi), axis=1)
+        cand = np.flatnonzero(near)
+        if len(cand):
+            inside = points_in_polygon(xy[cand], box) | (distance_to_polyline(xy[cand], ring) <= radius_m)
+            near[cand] = inside
+        for a, b in track_segments(tracks):
+            m = near[a:b]
+            edges = np.flatnonzero(np.diff(np.r_[0, m.astype(np.int8), 0]))
+            for s, e in zip(edges[::2], edges[1::2]):
+                if e - s >= 2:
+                    parts.append((a + s, a + e, seg_id))
+                    seg_id += 1
+    if not parts:
+        return {k: v[:0] for k, v in tracks.items()}
+    idx = np.concatenate([np.arange(s, e) for s, e, _ in parts])
+    out = {k: v[idx] for k, v in tracks.items()}
+    out["segment"] = np.concatenate([np.full(e - s, i, np.int32) for s, e, i in parts])
+    return out
