@@ -4,10 +4,16 @@ ROOT := $(CURDIR)
 ENV := source $(ROOT)/env.sh
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-unit test-integration bench lint table2 ship-models detection-benchmark ship-benchmark-models clean
+.PHONY: setup setup-car demo test test-unit test-integration test-car bench lint table2 ship-models detection-benchmark ship-benchmark-models clean
 
-setup:  ## install ROS 1, the venv and build the catkin workspace (idempotent)
+setup:  ## install ROS 1, the venv and build the catkin workspace (idempotent); MINICITY_PROFILE=car: as setup-car
 	@bash scripts/setup.sh
+
+# On a car computer (Debian 12, or Ubuntu 20.04 with Noetic's Python 3.8): the venv gets only what the car's
+# nodes import (requirements-car.txt), no torch or training stack. MINICITY_SYSTEM_OPENCV=1: the system's OpenCV,
+# built with GStreamer, instead of the pip wheel (a CSI camera); MINICITY_CAR_TOOLS=1: calibration tool, chrony.
+setup-car:  ## the car computer's install: ROS 1, a venv of the car profile, the catkin workspace
+	@MINICITY_PROFILE=car bash scripts/setup.sh
 
 demo: setup  ## the main job in SIL: city, cars, intersection manager, live status, report
 	@$(ENV) && python scripts/demo.py
@@ -18,7 +24,7 @@ demo: setup  ## the main job in SIL: city, cars, intersection manager, live stat
 # this 2-core machine's CPU and fall behind real time.
 XDIST := -n 2
 
-test: setup lint  ## the whole suite: integration tests (real ROS masters) with the unit tests (no ROS) beside them at idle CPU priority
+test: setup lint  ## the whole suite: the car tests (scripts/run_car_tests.sh), then the integration tests (real ROS masters), with the unit tests (no ROS) beside both at idle CPU priority
 	@$(ENV) && bash scripts/run_tests.sh $(XDIST) $(PYTEST_ARGS)
 
 test-unit: setup
@@ -26,6 +32,9 @@ test-unit: setup
 
 test-integration: setup
 	@$(ENV) && python -m pytest -q -p no:cacheprovider tests/integration $(PYTEST_ARGS)
+
+test-car: setup  ## the car tests (part of make test): under Python 3.8 as on Noetic, and with the system's OpenCV
+	@$(ENV) && bash scripts/run_car_tests.sh $(PYTEST_ARGS)
 
 lint: setup  ## catkin_lint -W2 of the workspace: errors fail
 	@$(ENV) && PATH=/usr/bin:$$PATH catkin_lint -W2 --quiet --strict --ignore description_boilerplate src

@@ -23,6 +23,7 @@
   <arg name="camera_device" default="/dev/camera" doc="sim:=false: camera (udev name, index, GStreamer pipeline or video file)"/>
   <arg name="vesc_port" default="/dev/vesc" doc="sim:=false: VESC serial device (udev name)"/>
   <arg name="mocap" default="none" doc="sim:=false: none (mocap.launch runs once for the city) | natnet | vrpn with this car"/>
+  <arg name="mocap_server" default="" doc="sim:=false with mocap natnet | vrpn: the Motive / VRPN server address (required)"/>
   <arg name="perception_timeout" default="0.5" doc="s; the car stops when its perceived_cars (obstacle sensor) report is older; 0 = a car without an obstacle sensor (no check, no collision avoidance)"/>
 
   <group ns="$(arg car)">
@@ -87,5 +88,6 @@
     <arg name="hw_camera_topic" value="$(arg hw_camera_topic)"/>
     <arg name="hw_motor_topic" value="$(arg hw_motor_topic)"/>
     <arg name="mocap" value="$(arg mocap)"/>
+    <arg name="mocap_server" value="$(arg mocap_server)"/>
   </include>
 </launch>

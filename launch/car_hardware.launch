@@ -11,6 +11,7 @@
   <arg name="hw_motor_topic" default="vesc/high_level/ackermann_cmd_mux/input/nav_0"/>
   <arg name="command_source" default="/$(arg car)/command_mux" doc="the only publisher the VESC driver obeys; empty: any (calibration drives only)"/>
   <arg name="mocap" default="none" doc="none (mocap.launch runs once for the city) | natnet | vrpn: start the mocap client with this car"/>
+  <arg name="mocap_server" default="" doc="with mocap natnet | vrpn: the Motive / VRPN server address (required)"/>
 
   <group ns="$(arg car)">
     <node pkg="minicity_hardware" type="camera_driver" name="camera_driver" output="screen" respawn="true" respawn_delay="2">
@@ -34,5 +35,6 @@
   </group>
   <include unless="$(eval mocap == 'none')" file="$(dirname)/mocap.launch">
     <arg name="mocap" value="$(arg mocap)"/>
+    <arg name="server" value="$(arg mocap_server)"/>
   </include>
 </launch>

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# make test: the integration tests (real ROS masters, sessions at x1) in the foreground and, beside
-# them, the unit tests (no ROS) at idle CPU priority; then the unit tests' output; fails if either failed.
+# make test: the car tests (scripts/run_car_tests.sh: the car computers' Pythons, Python 3.8 as on Noetic
+# and the ROS Python with the system's OpenCV), then the integration tests (real ROS masters, sessions
+# at x1), both in the foreground and, beside them, the unit tests (no ROS) at idle CPU priority; then the
+# unit tests' output; fails if any of the three failed.
 #
 # Why beside: the integration phase is wall-bound (its sessions run at x1 on fixed lengths) and
 # leaves about a third of this 2-core machine idle; the unit phase is CPU-bound. At idle priority
@@ -9,21 +11,33 @@
 # desktop and here) a nice value ranks a process only within its session, so the unit tests get a
 # session of their own whose autogroup is set to nice 19, and the idle scheduling policy on top.
 #
-# Usage: scripts/run_tests.sh [pytest args for both phases, e.g. -n 2 -k name]
-# MINICITY_TESTS_IN_SERIES=1: unit tests first, then the integration tests (as before; for a
+# The car tests go first, not beside the integration tests: their car.launch on emulated hardware is a
+# live session of its own, and at normal priority they would take CPU from the sessions at x1.
+#
+# Usage: scripts/run_tests.sh [pytest args for every phase, e.g. -n 2 -k name]
+# MINICITY_TESTS_IN_SERIES=1: unit tests first, then the car tests, then the integration tests (for a
 # machine where the idle priority cannot be set, or to time the phases apart).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
 pytest_cmd=(python -m pytest -q -p no:cacheprovider "$@")
 
+# The car tests' venvs before any phase starts: the unit phase runs this script's own test, which then
+# finds them up to date instead of making them beside this run.
+car_rc=0
+bash scripts/run_car_tests.sh --prepare || car_rc=$?
+car_tests() {
+    echo "car tests:"
+    if [ "$car_rc" -eq 0 ]; then bash scripts/run_car_tests.sh "$@"; else return "$car_rc"; fi
+}
+
 if [ -e /proc/self/autogroup ] && ! [ -w /proc/self/autogroup ]; then
     echo "scripts/run_tests.sh: /proc/self/autogroup is not writable, so the unit tests cannot be put below" \
-         "the ROS nodes' sessions; running the two phases in series" >&2
+         "the ROS nodes' sessions; running the phases in series" >&2
     MINICITY_TESTS_IN_SERIES=1
 fi
 if [ "${MINICITY_TESTS_IN_SERIES:-0}" = 1 ]; then
-    "${pytest_cmd[@]}" tests/unit && "${pytest_cmd[@]}" tests/integration
+    "${pytest_cmd[@]}" tests/unit && car_tests "$@" && "${pytest_cmd[@]}" tests/integration
     exit
 fi
 
@@ -43,6 +57,9 @@ unit_pid=$!
 trap 'kill -TERM -- "-$unit_pid" 2>/dev/null' EXIT
 echo "unit tests: running beside the integration tests at idle CPU priority (log: $unit_log)"
 
+car_tests "$@"
+car_rc=$?
+
 echo "integration tests:"
 "${pytest_cmd[@]}" tests/integration
 integration_rc=$?
@@ -54,7 +71,7 @@ trap - EXIT
 echo "unit tests:"
 cat "$unit_log"
 rm -f "$unit_log"
-if [ "$integration_rc" -ne 0 ] || [ "$unit_rc" -ne 0 ]; then
-    echo "make test: FAILED (unit tests exit $unit_rc, integration tests exit $integration_rc)" >&2
+if [ "$integration_rc" -ne 0 ] || [ "$unit_rc" -ne 0 ] || [ "$car_rc" -ne 0 ]; then
+    echo "make test: FAILED (unit tests exit $unit_rc, integration tests exit $integration_rc, car tests exit $car_rc)" >&2
     exit 1
 fi

@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # Idempotent setup of the MiniCity stack: ROS 1, the project venv, the catkin workspace.
 # Called by `make setup` (and so by demo, test and bench). Fast when everything is in place.
+# MINICITY_PROFILE (scripts/venv.sh): full (the default: everything, Python >= 3.10) or car (make
+# setup-car: only what a car computer's nodes import, requirements-car.txt; Python 3.11 or Noetic's 3.8).
+# MINICITY_SYSTEM_OPENCV=1 with the car profile: the system's OpenCV, built with GStreamer (a CSI camera),
+# instead of the pip wheel, which has none.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
 STAMP="$ROOT/.setup-stamp"
+PROFILE="${MINICITY_PROFILE:-full}"
 log() { printf '[setup] %s\n' "$*"; }
+case "$PROFILE" in
+  full|car) ;;
+  *) echo "scripts/setup.sh: MINICITY_PROFILE must be full or car, not '$PROFILE'" >&2; exit 1 ;;
+esac
 
 # --- ROS 1 ---------------------------------------------------------------------------------
 ROS_SETUP=""
@@ -20,7 +29,7 @@ DEBIAN_ROS_PKGS=(ros-core python3-rospy python3-roslaunch python3-rostest python
   python3-rosservice python3-rosmsg python3-venv g++ cmake
   python3-serial ros-diagnostic-msgs python3-diagnostic-msgs python3-diagnostic-updater)
 # A car's computer also needs the camera calibration tool (system Python: Debian's cv_bridge is built for
-# numpy 1.x, the venv has numpy 2) and chrony for clock sync: MINICITY_CAR_TOOLS=1 make setup
+# numpy 1.x, the venv has numpy 2) and chrony for clock sync: MINICITY_CAR_TOOLS=1 make setup-car
 if [ "${MINICITY_CAR_TOOLS:-0}" = "1" ]; then
   DEBIAN_ROS_PKGS+=(ros-camera-calibration python3-camera-calibration python3-cv-bridge chrony)
 fi
@@ -42,21 +51,8 @@ else
 fi
 ROS_PY=/usr/bin/python3
 
-# --- Python venv from the ROS Python ---------------------------------------------------------
-req_hash=$(cat "$ROOT/requirements.txt" "$ROOT/pyproject.toml" | sha256sum | cut -c1-16)
-if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import rospy" 2>/dev/null; then
-  log "creating $VENV from $ROS_PY (--system-site-packages)"
-  rm -rf "$VENV"
-  "$ROS_PY" -m venv --system-site-packages "$VENV"
-fi
-if [ "$(cat "$VENV/.req-hash" 2>/dev/null)" != "$req_hash" ]; then
-  log "installing pinned requirements into the venv"
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$ROOT/requirements.txt"
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e "$ROOT"
-  echo "$req_hash" > "$VENV/.req-hash"
-else
-  log "venv requirements up to date"
-fi
+# --- Python venv from the ROS Python (--system-site-packages: rospy stays visible) ---------------
+bash "$ROOT/scripts/venv.sh" "$ROS_PY" "$VENV" "$PROFILE"
 
 # --- catkin workspace --------------------------------------------------------------------------
 # Use the system's ackermann_msgs when it has one; otherwise build the standard copy we carry.
@@ -80,4 +76,8 @@ if [ "$(cat "$STAMP" 2>/dev/null)" != "$src_hash" ] || [ ! -f "$ROOT/catkin_ws/d
 else
   log "catkin workspace up to date"
 fi
-log "done: source $ROOT/env.sh to use rosrun/roslaunch and minicity"
+if [ "$PROFILE" = full ]; then
+  log "done: source $ROOT/env.sh to use rosrun/roslaunch and minicity"
+else
+  log "done ($PROFILE profile): source $ROOT/env.sh to use rosrun/roslaunch"
+fi

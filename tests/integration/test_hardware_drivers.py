@@ -18,7 +18,7 @@ from minicity_common.rosutil import ackermann, yaw_from_quaternion
 from minicity_experiments.ros_session import TopicProbe, free_port
 from minicity_hardware import vesc
 from minicity_hardware.cars import CONFIG_DIR
-from minicity_hardware.emulators import NatNetSender, VescEmulator
+from minicity_hardware.emulators import MotiveEmulator, VescEmulator
 from minicity_hardware.msg import VescStateStamped
 from minicity_hardware.natnet import RigidBody
 from minicity_msgs.msg import LaneLines
@@ -49,26 +49,52 @@ def wait_until(predicate, timeout, what):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+def drive_for(pub, speed, steer, seconds):
+    """Commands at 50 Hz for ``seconds``; returns the monotonic time of the last publish."""
+    end = time.monotonic() + seconds
+    while True:
+        pub.publish(ackermann(rospy.Time.now(), steer, speed))
+        sent = time.monotonic()
+        if sent >= end:
+            return sent
+        time.sleep(0.02)
+
+
+def vesc_diagnostics(probe):
+    """(level, message, {key: value}) of the newest VESC driver status."""
+    status = diagnostics_of(probe, "vesc") or DiagnosticStatus(level=DiagnosticStatus.STALE)
+    return status.level, status.message, {kv.key: kv.value for kv in status.values}
+
+
+def vesc_io(ns):
+    """The publisher of the driver's commands and probes of its telemetry, odometry and the diagnostics, once
+    the driver in ``ns`` listens."""
+    cmd = rospy.Publisher(f"/{ns}/ackermann_cmd", AckermannDriveStamped, queue_size=1)
+    probes = (TopicProbe(f"/{ns}/vesc/sensors/core", VescStateStamped), TopicProbe(f"/{ns}/odom", Odometry),
+              TopicProbe("/diagnostics", DiagnosticArray))
+    wait_until(lambda: cmd.get_num_connections() > 0, 10, "the driver to subscribe")
+    return (cmd,) + probes
+
+
+def start_vesc_driver(ros, ros_procs, ns, port, **params):
+    """The vesc_driver node with the yaml files car_hardware.launch loads (vesc_driver.yaml, then car1's
+    vesc.yaml), ``port`` and ``params`` over them."""
+    for yaml_file in (CONFIG_DIR / "vesc_driver.yaml", CONFIG_DIR / "cars" / "car1" / "vesc.yaml"):
+        out = ros.run(["rosparam", "load", str(yaml_file), f"/{ns}/vesc_driver"])
+        assert out.returncode == 0, out.stderr
+    return ros_procs.rosrun("minicity_hardware", "vesc_driver", f"__ns:=/{ns}", f"_port:={port}",
+                            *(f"_{key}:={value}" for key, value in params.items()))
+
+
 def test_vesc_driver_commands_brakes_and_recovers(ros, rospy_node, ros_procs, tmp_path):
     emu = VescEmulator(tmp_path / "vesc")
     emu.connect()
     proc = ros_procs.launch("tests/launch/hardware_io.launch", ns="vesctest", vesc_port=str(emu.link))
     ros.wait_for_topic("/vesctest/odom", timeout=60)
-    cmd = rospy.Publisher("/vesctest/ackermann_cmd", AckermannDriveStamped, queue_size=1)
-    state = TopicProbe("/vesctest/vesc/sensors/core", VescStateStamped)
-    odom = TopicProbe("/vesctest/odom", Odometry)
-    diags = TopicProbe("/diagnostics", DiagnosticArray)
-    wait_until(lambda: cmd.get_num_connections() > 0, 10, "the driver to subscribe")
+    cmd, state, odom, diags = vesc_io("vesctest")
 
     def drive(speed, steer, seconds):
-        """Commands at 50 Hz for ``seconds``; returns the monotonic time of the last publish."""
-        end = time.monotonic() + seconds
-        while True:
-            cmd.publish(ackermann(rospy.Time.now(), steer, speed))
-            sent = time.monotonic()
-            if sent >= end:
-                return sent
-            time.sleep(0.02)
+        return drive_for(cmd, speed, steer, seconds)
 
     # known commands -> ERPM = gain * v + offset, servo = gain * angle + offset (car1's calibration)
     t0 = time.monotonic()
@@ -81,6 +107,19 @@ def test_vesc_driver_commands_brakes_and_recovers(ros, rospy_node, ros_procs, tm
     # the emulator's telemetry echoes the ERPM: VESC state and wheel odometry speed follow it
     assert state.msgs[-1].speed == pytest.approx(CAR1.speed_to_erpm_gain) and state.msgs[-1].voltage_input == 12.3
     assert odom.msgs[-1].twist.twist.linear.x == pytest.approx(1.0, rel=1e-3)
+    # decoded by the layout of the firmware the VESC reported (6.02): its fields, in the message and diagnostics
+    assert emu.commands(0.0, vesc.COMM_FW_VERSION), "the driver never asked the firmware version"
+    s = state.msgs[-1]
+    assert (s.firmware, s.temperature_pcb, s.temperature_motor, s.current_motor, s.fault_code) == (
+        "6.02", 31.5, 28.5, 3.5, 0)
+    assert list(s.temperature_mos) == [31.0, 31.5, 32.0] and s.displacement == -1951 and s.status == 0
+    wait_until(lambda: vesc_diagnostics(diags)[2].get("firmware") == "6.02"
+               and vesc_diagnostics(diags)[0] == DiagnosticStatus.OK, 5.0, "the firmware in OK diagnostics")
+    values = vesc_diagnostics(diags)[2]
+    assert (values["layout"], values["hardware"], values["control mode"]) == ("6.x", "60", "speed")
+    assert (values["voltage"], values["temperature pcb/fet"], values["temperature motor"], values["fault"]) == (
+        "12.3 V", "31.5 C", "28.5 C", "0 NONE")
+    assert values["temperature mos"] == "31.0 31.5 32.0"
     assert odom.msgs[-1].header.frame_id == "odom" and odom.msgs[-1].child_frame_id == "base_link"
     # beyond the car's limits -> clamped
     t1 = time.monotonic()
@@ -106,11 +145,16 @@ def test_vesc_driver_commands_brakes_and_recovers(ros, rospy_node, ros_procs, tm
     values = {kv.key: kv.value for kv in status.values}
     assert values["device"] == str(emu.link) and values["open"] == "False" and str(emu.link) in values["last error"]
     assert proc.poll() is None
+    emu.firmware = (3, 40)                         # another VESC comes back: the driver asks again
     emu.connect()
     t2 = time.monotonic()
     wait_until(lambda: (drive(1.0, 0.0, 0.1) and emu.commands(t2, vesc.COMM_SET_RPM)), 5.0, "driving to resume")
     wait_until(lambda: {kv.key: kv.value for kv in (diagnostics_of(diags, "vesc") or DiagnosticStatus()).values}
                .get("reconnects") == "1", 5.0, "one reconnect in the diagnostics")
+    assert emu.commands(t2, vesc.COMM_FW_VERSION), "no COMM_FW_VERSION after the reconnect"
+    wait_until(lambda: drive(1.0, 0.0, 0.1) and state.msgs[-1].firmware == "3.40", 5.0, "telemetry of 3.40")
+    assert state.msgs[-1].speed == pytest.approx(CAR1.speed_to_erpm_gain) and state.msgs[-1].voltage_input == 12.3
+    wait_until(lambda: vesc_diagnostics(diags)[2].get("layout") == "3.33-4.x", 5.0, "the 3.40 layout in diagnostics")
     # shutdown while commands still arrive: the last packets brake with the servo centred
     drive(1.0, 0.3, 0.5)
     t_stop = time.monotonic()
@@ -121,6 +165,121 @@ def test_vesc_driver_commands_brakes_and_recovers(ros, rospy_node, ros_procs, tm
     assert not [t for t, c, _ in after if c == vesc.COMM_SET_RPM and t > brakes[-1]]
     servo_after = [v for t, c, v in after if c == vesc.COMM_SET_SERVO_POS and t >= brakes[-1]]
     assert servo_after and servo_after[-1] == pytest.approx(round(CAR1.steering_angle_to_servo_offset, 3))
+    emu.disconnect()
+    for p in (cmd, state.sub, odom.sub, diags.sub):
+        p.unregister()
+
+
+@pytest.mark.parametrize("mode", ["duty", "current"])
+def test_vesc_driver_duty_and_current_modes_clamp_brake_and_time_out(mode, ros, rospy_node, ros_procs, tmp_path):
+    emu = VescEmulator(tmp_path / "vesc")
+    emu.connect()
+    ns = f"{mode}test"
+    start_vesc_driver(ros, ros_procs, ns, emu.link, control_mode=mode)
+    ros.wait_for_topic(f"/{ns}/odom", timeout=60)
+    cmd, state, odom, diags = vesc_io(ns)
+    kind = vesc.COMM_SET_DUTY if mode == "duty" else vesc.COMM_SET_CURRENT
+    per_mps = (round(CAR1.speed_to_erpm_gain / CAR1.erpm_per_duty, 5) if mode == "duty"
+               else CAR1.speed_to_current_gain)
+    limit = CAR1.max_duty if mode == "duty" else CAR1.max_current
+
+    def sent(since, what=kind):
+        return [v for _, _, v in emu.commands(since, what)]
+
+    t0 = time.monotonic()
+    drive_for(cmd, 1.0, 0.2, 1.0)
+    assert set(sent(t0 + 0.5)) == {per_mps} and not sent(t0, vesc.COMM_SET_RPM)
+    servo = CAR1.steering_angle_to_servo_gain * 0.2 + CAR1.steering_angle_to_servo_offset
+    assert {round(v, 3) for v in sent(t0 + 0.5, vesc.COMM_SET_SERVO_POS)} == {round(servo, 3)}
+    erpm = per_mps * (emu.erpm_per_duty if mode == "duty" else emu.erpm_per_amp)
+    assert state.msgs[-1].speed == pytest.approx(erpm, abs=1.0) and state.msgs[-1].firmware == "6.02"
+    # beyond the limits: clamped, both ways (car1 may reverse)
+    t1 = time.monotonic()
+    drive_for(cmd, 9.0, 0.0, 0.6)
+    assert set(sent(t1 + 0.3)) == {limit}
+    t1 = time.monotonic()
+    drive_for(cmd, -9.0, 0.0, 0.6)
+    assert set(sent(t1 + 0.3)) == {-limit}
+    # a zero command brakes, as the speed mode's zero ERPM does
+    t2 = time.monotonic()
+    drive_for(cmd, 0.0, 0.0, 0.6)
+    assert not sent(t2 + 0.3) and set(sent(t2 + 0.3, vesc.COMM_SET_CURRENT_BRAKE)) == {CAR1.brake_current}
+    # command timeout: brake with a centred servo within 0.25 s of the last command, nothing drives after
+    t_last = drive_for(cmd, 1.0, 0.2, 0.5)
+    wait_until(lambda: sent(t_last, vesc.COMM_SET_CURRENT_BRAKE), 2.0, "the timeout brake")
+    t_brake = emu.commands(t_last, vesc.COMM_SET_CURRENT_BRAKE)[0][0]
+    print(f"{mode} mode: timeout brake {t_brake - t_last:.3f} s after the last command")
+    assert t_brake - t_last <= 0.25, f"brake {t_brake - t_last:.3f} s after the last command"
+    time.sleep(0.3)
+    assert not sent(t_brake) and sent(t_brake, vesc.COMM_SET_SERVO_POS)[0] == pytest.approx(
+        round(CAR1.steering_angle_to_servo_offset, 3))
+    wait_until(lambda: vesc_diagnostics(diags)[2].get("control mode") == mode, 5.0, "the mode in the diagnostics")
+    emu.disconnect()
+    for p in (cmd, state.sub, odom.sub, diags.sub):
+        p.unregister()
+
+
+def test_vesc_driver_reports_unknown_firmware_and_reads_each_layout_after_a_reconnect(ros, rospy_node, ros_procs,
+                                                                                       tmp_path):
+    """A firmware no layout covers, then a VESC that never answers COMM_FW_VERSION: ERROR diagnostics naming
+    it, no telemetry or odometry, commands and the timeout brake as always; then a 2.18 VESC (six MOSFET
+    sensors, no motor temperature) is decoded by the pre-3.33 layout; then 2.x replies from a VESC that says
+    6.02 are dropped and counted, the node serving on."""
+    emu = VescEmulator(tmp_path / "vesc", firmware=(7, 1))
+    emu.connect()
+    ros_procs.launch("tests/launch/hardware_io.launch", ns="fwtest", vesc_port=str(emu.link))
+    ros.wait_for_topic("/fwtest/odom", timeout=60)
+    cmd, state, odom, diags = vesc_io("fwtest")
+
+    def commands_safely():
+        t0 = time.monotonic()
+        t_last = drive_for(cmd, 1.0, 0.0, 1.0)
+        assert {v for _, _, v in emu.commands(t0 + 0.5, vesc.COMM_SET_RPM)} == {round(CAR1.speed_to_erpm_gain)}
+        wait_until(lambda: emu.commands(t_last, vesc.COMM_SET_CURRENT_BRAKE), 2.0, "the timeout brake")
+        assert emu.commands(t_last, vesc.COMM_SET_CURRENT_BRAKE)[0][0] - t_last <= 0.25
+
+    wait_until(lambda: "firmware 7.01" in vesc_diagnostics(diags)[1], 10.0, "the unknown firmware reported")
+    level, message, values = vesc_diagnostics(diags)
+    assert level == DiagnosticStatus.ERROR and "no known COMM_GET_VALUES layout" in message, message
+    assert (values["firmware"], values["layout"]) == ("7.01", "none")
+    commands_safely()
+    assert not emu.commands(0.0, vesc.COMM_GET_VALUES) and state.total == 0 and odom.total == 0
+    # a VESC that does not answer the version request
+    emu.disconnect()
+    emu.firmware = None
+    emu.connect()
+    t1 = time.monotonic()
+    wait_until(lambda: "no COMM_FW_VERSION reply" in vesc_diagnostics(diags)[1], 10.0, "the silent firmware reported")
+    assert vesc_diagnostics(diags)[0] == DiagnosticStatus.ERROR and emu.commands(t1, vesc.COMM_FW_VERSION)
+    commands_safely()
+    assert not emu.commands(0.0, vesc.COMM_GET_VALUES) and state.total == 0 and odom.total == 0
+    # firmware 2.18: the pre-3.33 layout
+    emu.disconnect()
+    emu.firmware = (2, 18)
+    emu.telemetry["temperature_mos"] = (30.1, 30.2, 30.3, 30.4, 30.5, 30.6)
+    emu.connect()
+    wait_until(lambda: drive_for(cmd, 0.5, 0.0, 0.1) and state.total > 5, 10.0, "telemetry of the 2.18 VESC")
+    s = state.msgs[-1]
+    assert (s.firmware, s.voltage_input, s.temperature_pcb, s.current_motor, s.displacement) == (
+        "2.18", 12.3, 31.5, 3.5, -1951)
+    assert s.speed == pytest.approx(round(0.5 * CAR1.speed_to_erpm_gain)) and s.duty_cycle != 0.0
+    assert list(s.temperature_mos) == [30.1, 30.2, 30.3, 30.4, 30.5, 30.6]
+    assert math.isnan(s.temperature_motor) and math.isnan(s.current_d) and s.controller_id == -1
+    assert odom.total > 0 and odom.msgs[-1].twist.twist.linear.x == pytest.approx(0.5, rel=1e-3)
+    wait_until(lambda: vesc_diagnostics(diags)[2].get("layout") == "pre-3.33", 5.0, "the 2.18 layout reported")
+    wait_until(lambda: drive_for(cmd, 0.5, 0.0, 0.1) and vesc_diagnostics(diags)[0] == DiagnosticStatus.OK, 5.0,
+               "the diagnostics to turn OK")
+    assert vesc_diagnostics(diags)[2]["firmware"] == "2.18"
+    # a VESC that says 6.02 but answers in the 2.x layout: every reply is dropped and counted, never published
+    emu.disconnect()
+    emu.firmware, emu.reply_layout = (6, 2), vesc.layout_for((2, 18))
+    emu.connect()
+    wait_until(lambda: drive_for(cmd, 0.5, 0.0, 0.1) and int(vesc_diagnostics(diags)[2].get("bad telemetry", 0)) > 10
+               and vesc_diagnostics(diags)[2].get("firmware") == "6.02", 10.0, "the misfit replies counted")
+    assert "fits no 6.x layout" in vesc_diagnostics(diags)[2]["last bad telemetry"]
+    n_state, n_odom = state.total, odom.total
+    commands_safely()
+    assert (state.total, odom.total) == (n_state, n_odom)
     emu.disconnect()
     for p in (cmd, state.sub, odom.sub, diags.sub):
         p.unregister()
@@ -159,43 +318,93 @@ def test_camera_driver_replays_the_deeppicar_drive_into_the_lane_detector(ros, r
         p.close()
 
 
-def test_natnet_client_publishes_poses_and_reports_a_stopped_body(ros, rospy_node, ros_procs):
-    port = free_port()
+NATNET_LAUNCH = """<?xml version="1.0"?>
+<launch>
+  <node pkg="minicity_hardware" type="natnet_client" name="natnet_client" output="screen">
+    <rosparam command="load" file="$(find minicity_hardware)/config/natnet_client.yaml"/>
+{params}
+  </node>
+</launch>
+"""
+
+
+def launch_natnet(ros_procs, tmp_path, emu, **params):
+    """The natnet_client with its yaml, unicast on 127.0.0.1 to the emulated Motive, ``params`` over that."""
+    params = dict(dict(connection="unicast", local_address="127.0.0.1", server_address="127.0.0.1",
+                       command_port=emu.command_port, data_port=emu.data_port), **params)
+    lines = "\n".join(f'    <param name="{k}" value="{v}"/>' for k, v in params.items())
+    path = tmp_path / "natnet_client.launch"
+    path.write_text(NATNET_LAUNCH.format(params=lines))
+    return ros_procs.launch(str(path))
+
+
+def natnet_stream(diags):
+    """(level, message, {key: value}) of the newest "natnet stream" status, or None."""
+    status = diagnostics_of(diags, "natnet stream")
+    return None if status is None else (status.level, status.message, {kv.key: kv.value for kv in status.values})
+
+
+def test_natnet_client_follows_motive_versions_stamps_capture_time_and_reports_a_stopped_body(
+        ros, rospy_node, ros_procs, tmp_path):
+    # Motive names the rigid bodies (the yaml maps none); its NatNet version changes while the client runs
+    emu = MotiveEmulator((3, 0), {"car1": 1, "car2": 2}, data_port=free_port(), latency=0.02)
     poses = {name: TopicProbe(f"/vrpn_client_node/{name}/pose", PoseStamped) for name in ("car1", "car2")}
     diags = TopicProbe("/diagnostics", DiagnosticArray)
-    ros_procs.launch("tests/launch/hardware_io.launch", natnet_port=port)
-    ros.wait_for_topic("/vrpn_client_node/car1/pose", timeout=60)
-    sender = NatNetSender("127.0.0.1", port, version=(3, 1))
-    # recorded Motive frames (y-up): car1 at x=1.5, z=-0.8 on the floor (y=0.05), yawed +0.6 rad about up;
-    # car2 drives along Motive's x
+    launch_natnet(ros_procs, tmp_path, emu, keepalive_interval=0.2)
+    # recorded Motive frames (y-up): car1 on the floor (y=0.05), yawed +0.6 rad about up, at an x of the
+    # version streamed; car2 drives along Motive's x, 1 cm a frame
     half = 0.3
     q_car1 = (0.0, math.sin(half), 0.0, math.cos(half))          # rotation about Motive's y (up)
+    sent = {}                                                    # car2's frame k -> wall time sent
     k = 0
 
-    def send_both(seconds):
+    def send_both(seconds, x_car1):
         nonlocal k
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            sender.send([RigidBody(1, (1.5, 0.05, -0.8), q_car1, 0.0004, True),
-                         RigidBody(2, (0.01 * k, 0.05, 0.4), (0.0, 0.0, 0.0, 1.0), 0.0004, True),
-                         RigidBody(9, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)])   # no car: ignored
+            sent[k] = time.time()
+            emu.send([RigidBody(1, (x_car1, 0.05, -0.8), q_car1, 0.0004, True),
+                      RigidBody(2, (0.01 * k, 0.05, 0.4), (0.0, 0.0, 0.0, 1.0), 0.0004, True),
+                      RigidBody(9, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True)])   # no name: ignored
             k += 1
             time.sleep(1.0 / 120)
 
-    wait_until(lambda: send_both(0.1) or (poses["car1"].total and poses["car2"].total), 20.0, "the first poses")
-    n0, k0 = poses["car2"].total, k
-    send_both(1.0)
-    assert poses["car2"].total - n0 >= 0.9 * (k - k0)                 # every frame becomes a pose
-    msg = poses["car1"].wait(1, timeout=5)
-    assert msg.header.frame_id == "world"
-    p = msg.pose.position
-    assert (p.x, p.y, p.z) == pytest.approx((1.5, 0.8, 0.05), abs=1e-6)     # z-up world: y = -z_motive
-    assert yaw_from_quaternion(msg.pose.orientation) == pytest.approx(0.6, abs=1e-5)
-    assert poses["car2"].msgs[-1].pose.position.y == pytest.approx(-0.4, abs=1e-6)
+    expected_x = {}
+    for i, version in enumerate([(3, 0), (3, 1), (4, 0), (4, 1)]):
+        emu.version, x = version, 1.0 + i
+        expected_x[version] = x
+        served = f"{version[0]}.{version[1]} (the server's)"
+        def following():
+            send_both(0.1, x)
+            stream = natnet_stream(diags)
+            return (stream is not None and stream[2].get("NatNet version") == served and poses["car1"].total
+                    and poses["car1"].msgs[-1].pose.position.x == x)
+
+        wait_until(following, 60.0 if i == 0 else 10.0, f"poses of NatNet {served}")
+        n0, k0 = poses["car2"].total, k
+        send_both(0.5, x)
+        assert poses["car2"].total - n0 >= 0.9 * (k - k0), version           # every frame becomes a pose
+        msg = poses["car1"].msgs[-1]
+        assert msg.header.frame_id == "world"
+        p = msg.pose.position
+        assert (p.x, p.y, p.z) == pytest.approx((x, 0.8, 0.05), abs=1e-6)     # z-up world: y = -z_motive
+        assert yaw_from_quaternion(msg.pose.orientation) == pytest.approx(0.6, abs=1e-5)
+        assert poses["car2"].msgs[-1].pose.position.y == pytest.approx(-0.4, abs=1e-6)
+    # no frame was ever published read with another version than its own (4.0 -> 4.1 changed the layout)
+    assert {round(m.pose.position.x, 6) for m in poses["car1"].msgs} <= set(expected_x.values())
+    assert all(m.pose.position.y == pytest.approx(0.8, abs=1e-6) for m in poses["car1"].msgs)
+    # capture time: stamped 20 ms (the emulated camera-to-transmit latency) before receipt
+    offsets = [m.header.stamp.to_sec() - sent[round(m.pose.position.x / 0.01)] for m in poses["car2"].msgs[-50:]]
+    assert min(offsets) >= -0.02 - 0.002 and sorted(offsets)[len(offsets) // 2] < -0.02 + 0.01, offsets
+    level, message, values = natnet_stream(diags)
+    assert level == DiagnosticStatus.OK, message
+    assert float(values["latency mean ms"]) == pytest.approx(20.0, abs=0.01)
+    assert float(values["latency max ms"]) == pytest.approx(20.0, abs=0.01)
+    assert values["rigid bodies"] == "car1=1, car2=2" and "9" in values["streamed ids without a name"]
     # car2 stops streaming (e.g. its markers are covered); car1 goes on
     end = time.monotonic() + 1.5
     while time.monotonic() < end:
-        sender.send([RigidBody(1, (1.5, 0.05, -0.8), q_car1, 0.0004, True)])
+        emu.send([RigidBody(1, (4.0, 0.05, -0.8), q_car1, 0.0004, True)])
         time.sleep(1.0 / 120)
     wait_until(lambda: (diagnostics_of(diags, "natnet car2") or DiagnosticStatus()).level == DiagnosticStatus.ERROR
                and diagnostics_of(diags, "natnet car1").level == DiagnosticStatus.OK, 3.0,
@@ -204,12 +413,35 @@ def test_natnet_client_publishes_poses_and_reports_a_stopped_body(ros, rospy_nod
     n_car2 = poses["car2"].total
     # a lost (untracked) body is reported and not published
     for _ in range(60):
-        sender.send([RigidBody(1, (1.5, 0.05, -0.8), q_car1, 0.0, True), RigidBody(2, (0, 0, 0), (0, 0, 0, 1), 0, False)])
+        emu.send([RigidBody(1, (4.0, 0.05, -0.8), q_car1, 0.0, True), RigidBody(2, (0, 0, 0), (0, 0, 0, 1), 0, False)])
         time.sleep(1.0 / 120)
     assert poses["car2"].total == n_car2
-    sender.close()
+    emu.close()
     for probe in list(poses.values()) + [diags]:
         probe.close()
+
+
+def test_natnet_client_refuses_a_configured_version_that_disagrees_with_motive(ros, rospy_node, ros_procs, tmp_path):
+    emu = MotiveEmulator((4, 1), {"car1": 1}, data_port=free_port())
+    pose = TopicProbe("/vrpn_client_node/car1/pose", PoseStamped)
+    diags = TopicProbe("/diagnostics", DiagnosticArray)
+    launch_natnet(ros_procs, tmp_path, emu, version="3.1")
+
+    def refused():
+        for _ in range(10):
+            emu.send([RigidBody(1, (1.0, 0.05, -0.8), (0.0, 0.0, 0.0, 1.0))])
+            time.sleep(0.01)
+        stream = natnet_stream(diags)
+        return stream is not None and stream[0] == DiagnosticStatus.ERROR and "'version'" in stream[1]
+
+    wait_until(refused, 60.0, "the stream diagnostics to refuse the configured version")
+    level, message, values = natnet_stream(diags)
+    assert "'version' is 3.1" in message and "streams NatNet 4.1" in message and "auto" in message
+    assert values["NatNet version"].startswith("none") and int(values["frames held (version unknown)"]) > 0
+    assert pose.total == 0                                                   # nothing published
+    emu.close()
+    pose.close()
+    diags.close()
 
 
 def test_joy_reader_finds_the_joystick_by_name(ros, rospy_node, ros_procs, tmp_path):

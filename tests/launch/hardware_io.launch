@@ -9,7 +9,6 @@
   <arg name="width" default="640"/>
   <arg name="height" default="480"/>
   <arg name="fps" default="30"/>
-  <arg name="natnet_port" default=""/>
   <arg name="lane_profile" default="minicity"/>
   <group ns="$(arg ns)">
     <node unless="$(eval vesc_port == '')" pkg="minicity_hardware" type="vesc_driver" name="vesc_driver" output="screen">
@@ -36,10 +35,4 @@
       </node>
     </group>
   </group>
-  <node unless="$(eval natnet_port == '')" pkg="minicity_hardware" type="natnet_client" name="natnet_client" output="screen">
-    <rosparam command="load" file="$(find minicity_hardware)/config/natnet_client.yaml"/>
-    <param name="connection" value="unicast"/>
-    <param name="local_address" value="127.0.0.1"/>
-    <param name="data_port" value="$(arg natnet_port)"/>
-  </node>
 </launch>

@@ -32,5 +32,5 @@ def test_a_failing_phase_fails_the_script(tmp_path):
     out = subprocess.run(["bash", str(ROOT / "scripts" / "run_tests.sh"), "-k", "no_test_has_this_name"],
                          capture_output=True, text=True, timeout=hang_guard(300), env=env, cwd=tmp_path)
     assert out.returncode == 1, out.stdout[-2000:] + out.stderr[-2000:]
-    assert "FAILED (unit tests exit 5, integration tests exit 5)" in out.stderr, out.stderr[-2000:]
-    assert "unit tests:" in out.stdout and "integration tests:" in out.stdout
+    assert "FAILED (unit tests exit 5, integration tests exit 5, car tests exit 5)" in out.stderr, out.stderr[-2000:]
+    assert "unit tests:" in out.stdout and "integration tests:" in out.stdout and "car tests:" in out.stdout

@@ -2,9 +2,11 @@
 
 ``device`` selects the source: a path under /dev (V4L2, with ``width``, ``height``, ``fps`` and the
 ``pixel_format`` fourcc requested from the driver), a digit (V4L2 index), a string containing ``!``
-(GStreamer pipeline ending in ``appsink``; needs an OpenCV built with GStreamer, e.g. Debian's
-python3-opencv: the pip wheel has none and is refused by name), or a video file (replayed at ``fps``,
-looped when ``loop_file``).
+(GStreamer pipeline ending in ``appsink``, e.g. a CSI camera's ``nvarguscamerasrc`` or ``libcamerasrc``;
+the pipeline's caps set the frame size), or a video file (replayed at ``fps``, looped when ``loop_file``).
+A pipeline needs an OpenCV built with GStreamer: the pip wheel ``opencv-python-headless`` has none, so a
+car with a GStreamer camera installs with the system's OpenCV (``MINICITY_SYSTEM_OPENCV=1 make
+setup-car``); :func:`check_backend` refuses a pipeline at start-up otherwise, naming that fix.
 Frames are stamped when the grab returns. Pacing: frame k is due one period after frame k-1; a frame
 grabbed more than a period after it was due (the node fell behind, e.g. after a stall) is dropped and
 counted, and the schedule restarts from it. A source that stops delivering is released and re-opened
@@ -12,6 +14,7 @@ every ``reconnect_interval`` s (an unplugged USB camera comes back under the sam
 """
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,15 +65,33 @@ def source_kind(device: str) -> str:
     return "file"
 
 
-def open_capture(p: CameraParams) -> cv2.VideoCapture:
+def has_gstreamer(build_info: str) -> bool:
+    """Whether ``cv2.getBuildInformation()`` lists the GStreamer video I/O backend ("GStreamer: YES (1.22.0)")."""
+    found = re.search(r"^\s*GStreamer:\s*(\S+)", build_info, re.MULTILINE)
+    return found is not None and found.group(1) == "YES"
+
+
+def check_backend(p: CameraParams, origin: str = "camera_driver", build_info: str | None = None) -> None:
+    """Start-up check: a GStreamer pipeline as ``device`` needs an OpenCV with the GStreamer backend. Without
+    it every open fails the same way, so the driver stops at once instead of retrying."""
+    if source_kind(p.device) != "gstreamer":
+        return
+    if not has_gstreamer(cv2.getBuildInformation() if build_info is None else build_info):
+        raise CameraError(
+            f"{origin}: 'device' is a GStreamer pipeline ({p.device!r}), but this OpenCV {cv2.__version__} "
+            f"({cv2.__file__}) was built without GStreamer (the pip wheel opencv-python-headless has none). "
+            "Install the car with the system's OpenCV: MINICITY_SYSTEM_OPENCV=1 make setup-car (JetPack's OpenCV "
+            "or the distribution's python3-opencv, both with GStreamer); or set 'device' to a V4L2 device")
+
+
+def open_capture(p: CameraParams, build_info: str | None = None, capture=cv2.VideoCapture) -> cv2.VideoCapture:
+    """Open ``p.device`` with the backend of its kind (``capture``: OpenCV's VideoCapture, or a stand-in)."""
     kind = source_kind(p.device)
     if kind == "gstreamer":
-        if "GStreamer:                   YES" not in cv2.getBuildInformation():
-            raise CameraError(f"{p.device!r} is a GStreamer pipeline but this OpenCV ({cv2.__version__}) has no "
-                              "GStreamer backend; use a V4L2 device or an OpenCV built with GStreamer")
-        cap = cv2.VideoCapture(p.device, cv2.CAP_GSTREAMER)
+        check_backend(p, build_info=build_info)
+        cap = capture(p.device, cv2.CAP_GSTREAMER)
     elif kind == "v4l2":
-        cap = cv2.VideoCapture(int(p.device) if p.device.isdigit() else p.device, cv2.CAP_V4L2)
+        cap = capture(int(p.device) if p.device.isdigit() else p.device, cv2.CAP_V4L2)
         if cap.isOpened():
             if p.pixel_format:
                 cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*p.pixel_format))
@@ -81,7 +102,7 @@ def open_capture(p: CameraParams) -> cv2.VideoCapture:
     else:
         if not Path(p.device).is_file():
             raise CameraError(f"camera device {p.device!r}: no such video file (or use /dev/videoN)")
-        cap = cv2.VideoCapture(p.device)
+        cap = capture(p.device)
     if not cap.isOpened():
         cap.release()
         raise CameraError(f"cannot open camera {p.device!r} ({kind})")

@@ -9,4 +9,8 @@ servo_min: 0.15                       # servo units, mechanical end stop (defaul
 servo_max: 0.85                       # servo units, mechanical end stop (default 0.85)
 erpm_min: -10000.0                    # ERPM, reverse limit (default -10000, about -2.2 m/s)
 erpm_max: 10000.0                     # ERPM, forward limit (default 10000, about 2.2 m/s; limits.yaml caps speed lower)
+erpm_per_duty: 38000.0                # ERPM per unit duty, duty mode (default 38000: the F1/10 VESC recording at 11.6 V)
+max_duty: 0.25                        # duty mode: |duty| limit, at most 0.95; 0.25 is about 9500 ERPM unloaded (default 0.3)
+speed_to_current_gain: 5.0            # A per m/s, current mode; sign of speed_to_erpm_gain (default 5.0)
+max_current: 10.0                     # A, current mode: |motor current| limit (default 10.0)
 wheelbase: 0.33                       # m, axle distance for wheel odometry (default 0.33)
