@@ -73,9 +73,9 @@ minicity evaluate --data "$OUT/trainval" --split val --models "$OUT"/models/{lst
   speed-threshold fft-threshold kalman --models-dir "$OUT/models" --save-baselines "$OUT/models" \
   --json "$OUT/val_table.json" --markdown "$OUT/val_table.md"
 step "delay against false alarms on the selection data (the deployed detector is its winner), then on the test data"
-minicity stream-eval --data "$OUT/selection" --split val --models "$OUT"/models/stream-*.safetensors \
+minicity stream-eval --data "$OUT/selection" --split val --bags "$OUT/selection_bags" --models "$OUT"/models/stream-*.safetensors \
   "$OUT"/models/{lstm,gru,cfc,mlp}.safetensors --bootstrap "$BOOTSTRAP" --out "$OUT/stream_selection" > /dev/null
-minicity stream-eval --data "$OUT/test" --models "$OUT"/models/stream-*.safetensors \
+minicity stream-eval --data "$OUT/test" --bags "$OUT/test_bags" --models "$OUT"/models/stream-*.safetensors \
   "$OUT"/models/{lstm,gru,cfc,mlp}.safetensors "$OUT"/models/{speed-threshold,fft-threshold,kalman}.json \
   --bootstrap "$BOOTSTRAP" --out "$OUT/stream_test" > /dev/null
 step "the benchmark table on the test data"

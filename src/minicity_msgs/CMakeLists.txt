@@ -4,6 +4,7 @@ project(minicity_msgs)
 find_package(catkin REQUIRED COMPONENTS geometry_msgs message_generation std_msgs)
 add_message_files(FILES
   CollisionEvent.msg
+  DetectorHandover.msg
   FailureEstimate.msg
   FailureStatus.msg
   IntersectionWarning.msg

@@ -193,7 +193,7 @@ def test_online_scores_equal_offline_scores_of_a_recorded_bag(city_dataset, kind
                 offline.update({(car, round(tk * RATE)): float(v) for tk, v in zip(t2[1:], z[0].detach().numpy())})
     poses = sorted((t, car, *pose) for car in cars
                    for t, pose in zip(streams[f"/vrpn_client_node/{car}/pose"].t, streams[f"/vrpn_client_node/{car}/pose"].poses))
-    online = feed(online_step(det, cars, city), poses)
+    online = feed(online_step(det, cars, city, handover_max_age_s=0.0), poses)   # offline: each segment from zero
     assert len(online) > 0.95 * len(offline)
     assert set(online) <= set(offline)
     err = max(abs(online[k] - offline[k]) for k in online)
@@ -209,7 +209,7 @@ def straight(car, t0, t1, y=0.0, hz=100.0, x0=0.0, speed=0.3):
 def test_state_bridges_short_dropouts_resets_after_long_ones_and_is_forgotten():
     det = random_detector()
     city = load_map("city")
-    step = online_step(det, ["car1"], city, forget_s=5.0, stale_s=1.0)
+    step = online_step(det, ["car1"], city, forget_s=5.0, stale_s=1.0, handover_max_age_s=0.0)
     feed(step, straight("car1", 100.0, 110.0))
     st = step.online._streams["car1"]
     n_before = st.steps
@@ -225,7 +225,7 @@ def test_state_bridges_short_dropouts_resets_after_long_ones_and_is_forgotten():
     assert st.steps <= 2
     assert st.alarmed or st.s > 0
     # the reset state is the zero state: one more sample scores as from scratch
-    fresh = online_step(det, ["car1"], city)
+    fresh = online_step(det, ["car1"], city, handover_max_age_s=0.0)
     got = feed(fresh, straight("car1", 115.0, 115.6, x0=4.5))
     assert got and all(abs(v - st.logit) < 1e-5 for k, v in got.items() if k[1] == round(st.track.buffer.last_sample_time * RATE))
     # silent beyond forget_s: forgotten, state and alarm with it
@@ -298,9 +298,14 @@ def test_miniature_benchmark_trains_calibrates_and_scores_streaming_against_wind
     assert main(["train", "--model", "lstm", "--data", str(ds), "--calibration-data", str(ds),
                  "--out", str(tmp_path / "m")]) == 2         # the option belongs to stream-* models
     assert main(["stream-eval", "--data", str(ds), "--models", str(model), "lstm", "--bootstrap", "20",
+                 "--closed-loop-car-hours", "0.02", "--closed-loop-cars", "2", "--closed-loop-minutes", "0.5",
                  "--out", str(tmp_path / "eval")]) == 0
     report = json.loads((tmp_path / "eval" / "stream_eval.json").read_text())
     assert [m["name"] for m in report["methods"]] == ["Streaming FailureNet-GRU", "FailureNet-LSTM"]
+    loop = report["methods"][0]["closed_loop"]      # the streaming model only, in the batch city
+    assert loop["car_hours"] >= 0.02 and loop["sessions"] == 2 and loop["estimates"] > 0
+    assert "closed_loop" not in report["methods"][1]
+    assert "Closed loop" in (tmp_path / "eval" / "stream_eval.md").read_text()
     assert (tmp_path / "eval" / "stream_eval_delay_vs_false_alarms.png").stat().st_size > 10_000
     det = load_detector(model)
     from minicity_common.map import load_map
@@ -311,6 +316,60 @@ def test_miniature_benchmark_trains_calibrates_and_scores_streaming_against_wind
     op = report["methods"][0]["operating_point"]
     assert op["false_alarms"] == fig["false_alarms"] and op["detected"] == fig["detected"]
     assert report["watch_radius_m"] == load_detector_params().watch_radius_m
-    for bad in (["--fa-per-hour", "0"], ["--watch-radius", "-1"], ["--bootstrap", "-1"]):
+    for bad in (["--fa-per-hour", "0"], ["--watch-radius", "-1"], ["--bootstrap", "-1"],
+                ["--closed-loop-car-hours", "-1"]):
         assert main(["stream-eval", "--data", str(ds), "--models", str(model), *bad]) == 2
     assert "--" in capsys.readouterr().err
+
+
+def test_entries_flagged_ahead_counts_failing_entries_with_a_lead():
+    from minicity_learning.tracks import entries_flagged_ahead
+
+    rows, _ = synthetic_rows([np.zeros(10), np.zeros(10)], [np.array([1] * 10), np.array([1] * 10)])
+    rows.in_box = np.zeros(20, bool)
+    rows.in_box[[6, 7, 8, 11, 12, 13]] = True  # run 0 enters at row 6; run 1 at row 11 (its second row)
+    alarmed = np.zeros(20, bool)
+    alarmed[4:] = True                           # run 0 flagged from 1 s before its entry
+    fig = entries_flagged_ahead(alarmed, rows, lead_s=1.0)
+    assert (fig["entries"], fig["flagged_ahead"]) == (2, 1)       # run 1 was seen 0.5 s before its entry
+    assert entries_flagged_ahead(alarmed, rows, lead_s=1.0, runs={1})["flagged_ahead"] == 0
+    alarmed[4] = False
+    assert entries_flagged_ahead(alarmed, rows, lead_s=1.0)["flagged_ahead"] == 0
+
+
+def test_hand_over_continues_a_cars_state_at_the_next_computer_and_refuses_bad_states():
+    """A car watched by computer A, then (after 5 s unseen) by B: B starts from A's published state
+    (recurrent state, evidence, alarm) and its first score is the model continued from it; without
+    hand-over B starts from zero; a state of another model, of the wrong size or with NaN is refused."""
+
+    det = random_detector()
+    det.alarm = CusumRule(drift=0.0, threshold=50.0)
+    city = load_map("city")
+    a = online_step(det, ["car1"], city, handover_max_age_s=30.0)
+    a.online.alarm = det.alarm
+    feed(a, straight("car1", 100.0, 106.0))
+    st = a.online._streams["car1"]
+    st.s, st.alarmed = 60.0, True                               # A has flagged the car
+    states = a.online.handover_states()
+    assert [h.vehicle_id for h in states] == ["car1"] and states[0].alarmed and states[0].s == 60.0
+    h = states[0]
+    assert h.stamp == a.online.buffer("car1").last_sample_time and h.model == det.identity
+    later = straight("car1", 111.0, 112.1, x0=3.3)
+    for max_age in (30.0, 0.0):
+        b = online_step(det, ["car1"], city, handover_max_age_s=max_age)
+        b.online.alarm = det.alarm
+        b.online.intersection_id = "I2"
+        assert b.online.receive_handover(h)
+        feed(b, later[:51])                                      # two 2 Hz samples: one scored row
+        st = b.online._streams["car1"]
+        assert st.steps == 1
+        assert ("car1" in b.online.flagged) is bool(max_age), max_age
+        assert b.online.handovers["adopted"] == (1 if max_age else 0)
+        samples = b.online.buffer("car1").recent(2)
+        start = torch.tensor([h.state], dtype=torch.float32) if max_age else det.zero_state(1)
+        z, _ = det.step(samples[:1], samples[1:], start)
+        assert abs(float(z[0]) - st.logit) < 1e-5                # B continued A's state (or started at zero)
+    for bad in (replace(h, model="stream-gru:other"), replace(h, state=h.state[:-1]),
+                replace(h, state=(math.nan,) + h.state[1:]), replace(h, s=-1.0)):
+        assert not b.online.receive_handover(bad)
+    assert b.online.handovers["refused"] == 4

@@ -75,6 +75,12 @@ standing_clear_ticks: 20
 # when it reaches the entrance zone [m]. Default 5.0 (the whole figure-eight: at most 4.4 m from I0);
 # 0 = every pose, wherever the car is.
 watch_radius_m: 5.0
+# Streaming models only: a car's state (recurrent state, alarm evidence, flag) carries across a gap
+# in this computer's view, and is handed over between intersection computers (each publishes its
+# cars' states, stamped, on /intersection/handover/<car>, latched), when the newest state is at
+# most this old at the first sample of the new stretch; older, the state starts from zero [s].
+# Default 30.0; 0: no hand-over (a gap longer than bridge_gap_s resets the state, the evidence stays).
+handover_max_age_s: 30.0
 # Intersection of the map this detector serves: its box (watch radius, threat distance, near box)
 # and its entrance zones (who gets warnings); null = any. Default I1. intersection.launch sets it,
 # and the node refuses an id that is not an intersection of map_name.

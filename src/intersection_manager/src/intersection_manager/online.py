@@ -56,6 +56,7 @@ class OnlineDetectorParams:
     frame_id: str = "world"
     quaternion_tolerance: float = 0.01
     watch_radius_m: float = 5.0
+    handover_max_age_s: float = 30.0
 
     def validate(self, source: str = "failure detector parameters") -> None:
         def bad(name, why):
@@ -70,6 +71,9 @@ class OnlineDetectorParams:
                      "max_age_s", "quaternion_tolerance"):
             if getattr(self, name) <= 0:
                 bad(name, "must be > 0")
+        h = self.handover_max_age_s
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not math.isfinite(h) or h < 0:
+            bad("handover_max_age_s", "must be a number >= 0 s (0: no hand-over)")
         if self.watch_radius_m < 0:
             bad("watch_radius_m", "must be >= 0 m (0: every pose, wherever the car is)")
         if self.bridge_gap_s < self.max_gap_s:

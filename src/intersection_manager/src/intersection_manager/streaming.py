@@ -228,6 +228,8 @@ class StreamingDetector:
         self.rate_hz = features.rate_hz
         self.n_params = sum(p.numel() for p in model.parameters() if p.requires_grad)
         self.threshold = 0.5          # of the probability shown beside the alarm; flags come from the alarm
+        # a state handed over between computers is only adopted by the same trained network
+        self.identity = f"{kind}:{str(self.meta.get('data_sha256', ''))[:12]}:{self.n_params}"
         torch.set_flush_denormal(True)
 
     def zero_state(self, batch: int) -> torch.Tensor:

@@ -251,6 +251,18 @@ class BatchSil:
             logs.revoked.append({"t": round(t, 3), "intersection": iid, "vehicle": r.vehicle_id, "id": r.id,
                                  "because": because})
 
+    def _hand_over(self, iid, step):
+        """A streaming detector's car states reach the other intersection computers, as each node's
+        /intersection/handover/<car> (latched) reaches the others."""
+        online = step.detector.online
+        if not getattr(online, "handover_max_age_s", 0):
+            return
+        states = online.handover_states()
+        for other_id, other in self.intersections.items():
+            if other_id != iid and other.detector is not None:
+                for h in states:
+                    other.detector.online.receive_handover(h)
+
     def _heartbeat(self, t):
         """Each controller node's 2 Hz signal timer (ticks the manager or computes the light) and both
         nodes' heartbeats, heard by every client as the autonomy node hears each intersection's
@@ -291,6 +303,7 @@ class BatchSil:
                     out = step.step(t, poses)
                     if out is not None:
                         self._deliver(iid, t, out)
+                        self._hand_over(iid, step)
         if self.intersections and t + 1e-9 >= self._next_signal_t:
             self._heartbeat(t)
             self._next_signal_t += self._signal_period

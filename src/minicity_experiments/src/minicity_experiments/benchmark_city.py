@@ -95,3 +95,81 @@ def closed_loop_false_flags(detector, cars: int = 4, minutes: float = 5.0, seed:
             "estimates": int(sum(s["estimates"] for s in sessions)), "per_car_hour": round(total / exposure, 3),
             "per_car_hour_95ci": [round(lo, 3), round(hi, 3)], "workers": min(int(workers), n_sessions),
             "wall_s": round(time.perf_counter() - wall0, 2), "cpu_s": round(sum(s["cpu_s"] for s in sessions), 2)}
+
+
+def flagged_entries(result, city_map, lead_s: float = 1.0) -> dict:
+    """Of every failing car's box entries after its first flag, how many the entered
+    intersection's computer had flagged at least ``lead_s`` before the entry."""
+    import numpy as np
+
+    from minicity_common.map import distance_to_polyline
+
+    t = np.asarray(result.t)
+    poses = np.asarray(result.poses)
+    flags = {}
+    for e in result.estimates:
+        if e["flagged"]:
+            flags.setdefault((e["vehicle"], e["intersection"]), []).append(e["t"])
+    n = ahead = 0
+    for i, name in enumerate(result.names):
+        first = result.first_flag_t.get(name)
+        if not result.unsafe[i] or first is None:
+            continue
+        for t_enter, _ in result.passages.get(name, []):
+            if t_enter <= first + lead_s:
+                continue
+            k = min(int(np.searchsorted(t, t_enter)), len(t) - 1)
+            xy = poses[k, i, :2][None]
+            # the footprint touches the box at the entry: the entered box is the nearest one
+            dist = {iid: float(distance_to_polyline(xy, np.asarray(it.box, float))[0])
+                    for iid, it in city_map.intersections.items()}
+            box = min(dist, key=dist.get)
+            n += 1
+            ts = flags.get((name, box), [])
+            ahead += int(any(t_enter - lead_s - 0.6 <= f <= t_enter - lead_s for f in ts))
+    return {"entries": n, "flagged_ahead": ahead}
+
+
+def _handover_session(job) -> dict:
+    from minicity_experiments.city_eval import CityEvalConfig, build_city
+
+    cars, minutes, seed, max_age = job
+    modes = ("periodic", "nominal", "lane_shift", "nominal", "speeding", "nominal", "manual", "nominal")[:cars]
+    config = CityEvalConfig(map_name="city", cars=int(cars), minutes=float(minutes), seed=int(seed), modes=modes,
+                            detector=_DETECTOR)
+    bc = build_city(config, detector_params={"handover_max_age_s": float(max_age)})
+    result = bc.run(float(minutes) * 60.0, stop_when=None)
+    nominal = [n for n, u in zip(result.names, result.unsafe) if not u]
+    episodes = flag_episodes([e for e in result.estimates if e["vehicle"] in nominal])
+    return {"entries": flagged_entries(result, bc.map), "nominal_episodes": int(sum(episodes.values())),
+            "nominal_car_hours": len(nominal) * float(minutes) / 60.0}
+
+
+def handover_effect(detector, cars: int = 4, minutes: float = 10.0, seed: int = 0, sessions: int = 4,
+                    max_age_s: float = 30.0, workers: int = 1) -> dict:
+    """Closed loop with half the cars failing from the start: the share of failing cars' box entries
+    (after their first flag) flagged at least 1 s ahead by the entered intersection's computer, and
+    the nominal cars' false flags, with the hand-over between computers (``max_age_s``) and without."""
+    import multiprocessing as mp
+
+    global _DETECTOR
+    out = {}
+    _DETECTOR = detector
+    try:
+        for label, age in (("with hand-over", max_age_s), ("without", 0.0)):
+            jobs = [(cars, minutes, seed + k, age) for k in range(sessions)]
+            if workers == 1 or sessions == 1:
+                res = [_handover_session(j) for j in jobs]
+            else:
+                with mp.get_context("fork").Pool(min(workers, sessions)) as pool:
+                    res = pool.map(_handover_session, jobs)
+            n = sum(r["entries"]["entries"] for r in res)
+            a = sum(r["entries"]["flagged_ahead"] for r in res)
+            k = sum(r["nominal_episodes"] for r in res)
+            h = sum(r["nominal_car_hours"] for r in res)
+            out[label] = {"max_age_s": age, "entries": n, "flagged_ahead": a, "share": a / n if n else None,
+                          "nominal_false_flags": k, "nominal_car_hours": h,
+                          "nominal_per_car_hour_95ci": list(poisson_interval(k, h)) if h else None}
+    finally:
+        _DETECTOR = None
+    return {"cars": cars, "minutes": minutes, "seed": seed, "sessions": sessions, **out}

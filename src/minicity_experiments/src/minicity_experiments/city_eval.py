@@ -310,9 +310,10 @@ def spawn_poses(city_map, n: int, seed: int) -> list:
     return city_map.spawn_poses(n, np.random.default_rng([seed, 15]))
 
 
-def build_city(config: CityEvalConfig, city_map=None, spawns=None):
+def build_city(config: CityEvalConfig, city_map=None, spawns=None, detector_params=None):
     """The :class:`BatchCity` of a config: every car on an endless seeded mission, spawned by
-    :func:`spawn_poses` (or at ``spawns`` [(lane_id, s)])."""
+    :func:`spawn_poses` (or at ``spawns`` [(lane_id, s)]); ``detector_params``: overrides of
+    failure_detector.yaml for the intersection computers."""
     from minicity_autonomy.planner import load_planner_params
     from minicity_experiments.batch_city import BatchCity
 
@@ -322,7 +323,8 @@ def build_city(config: CityEvalConfig, city_map=None, spawns=None):
     spawns = spawns if spawns is not None else spawn_poses(city_map, config.cars, config.seed)
     return BatchCity(list(zip(names, config.car_modes())), config.detector, seed=config.seed, scenario=spawns,
                      city_map=city_map, intersection_id=next(iter(city_map.intersections)),
-                     planner_params=planner, lane_observation=config.lane_observation)
+                     planner_params=planner, lane_observation=config.lane_observation,
+                     detector_params=detector_params)
 
 
 def batch_inputs(bc) -> dict:

@@ -19,7 +19,7 @@ SUBCOMMANDS = {
     "dataset": ("minicity_learning.cli_dataset", "bags -> resampled pose windows with labels and splits"),
     "train": ("minicity_learning.cli_train", "train a FailureNet model or an MLP baseline"),
     "evaluate": ("minicity_learning.cli_evaluate", "the paper's accuracy table on a dataset's test split"),
-    "stream-eval": ("minicity_learning.cli_stream_eval",
+    "stream-eval": ("minicity_experiments.cli_stream_eval",
                     "delay against false alarms of streaming and windowed detectors on a split's tracks"),
     "benchmark-eval": ("minicity_experiments.cli_benchmark_eval",
                        "detection benchmark: per-class accuracy with run-bootstrap CIs, AUC, delay, false flags"),

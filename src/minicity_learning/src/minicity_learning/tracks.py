@@ -12,6 +12,7 @@ the split's order. The figures of an alarm sequence (one bool per row):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,7 @@ class TrackRows:
     run: np.ndarray          # [N]
     bounds: list             # [(start, stop)] rows of each segment
     rate_hz: float
+    in_box: np.ndarray | None = None   # [N] bool: inside the box of the computer watching this segment
 
     @property
     def unsafe(self) -> np.ndarray:
@@ -59,7 +61,7 @@ def track_rows(tracks: dict, features: StepFeatures) -> TrackRows:
     idx = np.concatenate(keep) if keep else np.empty(0, np.int64)
     raw = np.concatenate(raws) if raws else np.empty((0, 5))
     return TrackRows(raw, tracks["t"][idx], tracks["mode"][idx].astype(np.int64), tracks["run"][idx],
-                     bounds, features.rate_hz)
+                     bounds, features.rate_hz, tracks["in_box"][idx] if "in_box" in tracks else None)
 
 
 def score_rows(model, features: StepFeatures, rows: TrackRows, batch: int = 256) -> np.ndarray:
@@ -100,7 +102,7 @@ def alarm_figures(alarmed, rows: TrackRows) -> dict:
     nominal = rows.mode == 0
     nominal_hours = float(nominal.sum()) / rows.rate_hz / 3600.0
     false_alarms = int((raised & nominal).sum())
-    delays, missed = [], 0
+    delays, missed, by_run = [], 0, {}
     onsets = rows.onsets()
     for run, onset in onsets.items():
         hit = np.flatnonzero((rows.run == run) & (rows.t >= onset) & alarmed)
@@ -108,6 +110,7 @@ def alarm_figures(alarmed, rows: TrackRows) -> dict:
             delays.append(float(rows.t[hit[0]] - onset))
         else:
             missed += 1
+        by_run[run] = delays[-1] if len(hit) else math.inf
     lab = rows.labelled
     correct = alarmed[lab] == rows.unsafe[lab]
     per_class = {}
@@ -120,7 +123,7 @@ def alarm_figures(alarmed, rows: TrackRows) -> dict:
             "failing_runs": len(onsets), "detected": len(delays), "missed": missed,
             "median_delay_s": float(np.median(d)) if len(d) else float("nan"),
             "p90_delay_s": float(np.percentile(d, 90, method="higher")) if len(d) else float("nan"),
-            "delays_s": delays, "accuracy": float(correct.mean()) if len(correct) else float("nan"),
+            "delays_s": delays, "delay_by_run": by_run, "accuracy": float(correct.mean()) if len(correct) else float("nan"),
             "accuracy_per_mode": per_class}
 
 
@@ -141,19 +144,41 @@ def watched_tracks(tracks: dict, city_map, radius_m: float) -> dict:
         lo, hi = box.min(axis=0) - radius_m, box.max(axis=0) + radius_m
         near = np.all((xy >= lo) & (xy <= hi), axis=1)
         cand = np.flatnonzero(near)
+        in_box = np.zeros(len(xy), bool)
         if len(cand):
-            inside = points_in_polygon(xy[cand], box) | (distance_to_polyline(xy[cand], ring) <= radius_m)
-            near[cand] = inside
+            in_box[cand] = points_in_polygon(xy[cand], box)
+            near[cand] = in_box[cand] | (distance_to_polyline(xy[cand], ring) <= radius_m)
         for a, b in track_segments(tracks):
             m = near[a:b]
             edges = np.flatnonzero(np.diff(np.r_[0, m.astype(np.int8), 0]))
             for s, e in zip(edges[::2], edges[1::2]):
                 if e - s >= 2:
-                    parts.append((a + s, a + e, seg_id))
+                    parts.append((a + s, a + e, seg_id, in_box[a + s:a + e]))
                     seg_id += 1
     if not parts:
-        return {k: v[:0] for k, v in tracks.items()}
-    idx = np.concatenate([np.arange(s, e) for s, e, _ in parts])
+        return {**{k: v[:0] for k, v in tracks.items()}, "in_box": np.zeros(0, bool)}
+    idx = np.concatenate([np.arange(s, e) for s, e, _, _ in parts])
     out = {k: v[idx] for k, v in tracks.items()}
-    out["segment"] = np.concatenate([np.full(e - s, i, np.int32) for s, e, i in parts])
+    out["segment"] = np.concatenate([np.full(e - s, i, np.int32) for s, e, i, _ in parts])
+    out["in_box"] = np.concatenate([b for _, _, _, b in parts])
     return out
+
+
+def entries_flagged_ahead(alarmed, rows: TrackRows, lead_s: float = 1.0, runs=None) -> dict:
+    """Failing cars' entries into the box of the computer watching them: how many were flagged at
+    least ``lead_s`` before the entry (a segment that starts later than that counts as not flagged).
+    ``runs``: only these run ids (e.g. severity >= 0.2). Needs :func:`watched_tracks` rows."""
+    if rows.in_box is None:
+        raise ValueError("entries_flagged_ahead needs watched tracks (rows with in_box)")
+    alarmed = np.asarray(alarmed, bool)
+    lead = int(round(lead_s * rows.rate_hz))
+    n = ahead = 0
+    for a, b in rows.bounds:
+        inside = rows.in_box[a:b]
+        for k in np.flatnonzero(inside[1:] & ~inside[:-1]) + 1:
+            i = a + k
+            if not rows.unsafe[i] or (runs is not None and int(rows.run[i]) not in runs):
+                continue
+            n += 1
+            ahead += int(k - lead >= 0 and alarmed[i - lead])
+    return {"entries": n, "flagged_ahead": ahead, "share": ahead / n if n else float("nan"), "lead_s": lead_s}
