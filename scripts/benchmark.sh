@@ -55,7 +55,7 @@ step "datasets"
 minicity dataset "$OUT"/train_bags/*.bag --out "$OUT/trainval" --config "$CFG/dataset_trainval.yaml" --force
 minicity dataset "$OUT"/test_bags/*.bag --out "$OUT/test" --config "$CFG/dataset_test.yaml" --force
 minicity dataset "$OUT"/selection_bags/*.bag --out "$OUT/selection" --config "$CFG/dataset_selection.yaml" --force
-for model in stream-lstm stream-gru stream-cfc; do
+for model in stream-lstm stream-gru stream-cfc residual-cusum; do
   step "train $model (continuous tracks; its alarm calibrated on the selection data)"
   minicity train --model "$model" --data "$OUT/trainval" --calibration-data "$OUT/selection" --out "$OUT/models" \
     --no-progress ${EPOCHS:+--epochs "$EPOCHS"}
@@ -74,9 +74,9 @@ minicity evaluate --data "$OUT/trainval" --split val --models "$OUT"/models/{lst
   --json "$OUT/val_table.json" --markdown "$OUT/val_table.md"
 step "delay against false alarms on the selection data (the deployed detector is its winner), then on the test data"
 minicity stream-eval --data "$OUT/selection" --split val --bags "$OUT/selection_bags" --models "$OUT"/models/stream-*.safetensors \
-  "$OUT"/models/{lstm,gru,cfc,mlp}.safetensors --bootstrap "$BOOTSTRAP" --out "$OUT/stream_selection" > /dev/null
+  "$OUT"/models/{residual-cusum,lstm,gru,cfc,mlp}.safetensors --bootstrap "$BOOTSTRAP" --out "$OUT/stream_selection" > /dev/null
 minicity stream-eval --data "$OUT/test" --bags "$OUT/test_bags" --models "$OUT"/models/stream-*.safetensors \
-  "$OUT"/models/{lstm,gru,cfc,mlp}.safetensors "$OUT"/models/{speed-threshold,fft-threshold,kalman}.json \
+  "$OUT"/models/{residual-cusum,lstm,gru,cfc,mlp}.safetensors "$OUT"/models/{speed-threshold,fft-threshold,kalman}.json \
   --bootstrap "$BOOTSTRAP" --out "$OUT/stream_test" > /dev/null
 step "the benchmark table on the test data"
 # shellcheck disable=SC2086

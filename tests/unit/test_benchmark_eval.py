@@ -232,7 +232,7 @@ def test_benchmark_script_end_to_end(city_benchmark):
         report = json.loads((d / name / "stream_eval.json").read_text())
         names = [m["name"] for m in report["methods"]]
         assert names[:3] == ["Streaming FailureNet-CfC", "Streaming FailureNet-GRU", "Streaming FailureNet-LSTM"]
-        assert "FailureNet-LSTM" in names and report["samples"] > 0
+        assert "FailureNet-LSTM" in names and "Residual CUSUM" in names and report["samples"] > 0
     assert json.loads((d / "stream_selection" / "stream_eval.json").read_text())["split"] == "val"
     text = (d / "benchmark.json").read_text()
     assert str(d) not in text and "/work/" not in text          # no machine paths

@@ -154,7 +154,7 @@ def test_dataset_tracks_are_the_resampled_streams(city_dataset):
 
 def random_detector(map_name="city", seed=0, kind="stream-gru"):
     torch.manual_seed(seed)
-    model = build_stream_model(kind, **({"hidden_size": 16} if kind != "stream-cfc" else {}))
+    model = build_stream_model(kind, **({"hidden_size": 16} if kind in ("stream-gru", "stream-lstm") else {}))
     feats = StepFeatures(map_name, RATE, [0.3, 0.0, 0.0, 0.0, 0.3], [0.2, 0.5, 0.05, 0.2, 0.45])
     return StreamingDetector(model, feats, CusumRule(0.0, 2.0), kind)
 
@@ -175,7 +175,7 @@ def feed(step, poses):
     return out
 
 
-@pytest.mark.parametrize("kind", ["stream-gru", "stream-lstm", "stream-cfc"])
+@pytest.mark.parametrize("kind", ["stream-gru", "stream-lstm", "stream-cfc", "residual-cusum"])
 def test_online_scores_equal_offline_scores_of_a_recorded_bag(city_dataset, kind):
     from minicity_learning.bagio import read_pose_streams
 
@@ -373,3 +373,31 @@ def test_hand_over_continues_a_cars_state_at_the_next_computer_and_refuses_bad_s
                 replace(h, state=(math.nan,) + h.state[1:]), replace(h, s=-1.0)):
         assert not b.online.receive_handover(bad)
     assert b.online.handovers["refused"] == 4
+
+
+def test_residual_cusum_baseline_fits_nominal_statistics_and_flags_a_weaving_car(city_dataset, tmp_path):
+    """The classical baseline: no learnt weights; its residuals are standardized on nominal driving
+    (mean 0, std 1 there), and a car weaving at 0.5 Hz (yaw-rate energy) or 10 cm off the lane
+    scores far above nominal."""
+    params = load_stream_config(progress=False)
+    path = train_stream_model("residual-cusum", city_dataset / "ds", tmp_path, params, echo=lambda *a: None)
+    det = load_detector(path)
+    assert isinstance(det, StreamingDetector) and det.n_params == 0 and det.kind == "residual-cusum"
+    from minicity_learning.stream_training import deployed_watch_radius, load_watched_rows
+
+    rows = load_watched_rows(city_dataset / "ds", "train", det.features, deployed_watch_radius(None))
+    nominal = rows.mode == 0
+    z = score_rows(det.model, det.features, rows)
+    m = det.model
+    r = torch.cat([m.residuals(torch.from_numpy(det.features.standardize(rows.raw[a:b]))[None])[0][0]
+                   for a, b in rows.bounds]).numpy()
+    rz = (r - m.residual_mean.numpy()) / m.residual_std.numpy()
+    lat, speed, yaw = rz[nominal].T
+    assert abs(lat.mean()) < 1e-3 and abs(yaw.mean()) < 1e-3 and abs(lat.std() - 1) < 1e-2 and abs(yaw.std() - 1) < 1e-2
+    assert (r[nominal, 1] == 0).all()                         # nominal cars never exceed the limit here
+    assert float(m.speed_limit) == 0.5                       # the city's lanes
+    t = np.arange(40) / RATE
+    weave = np.column_stack([0.3 * np.ones(40), 0.6 * np.sin(2 * np.pi * 0.5 * t), 0.1 * np.ones(40),
+                             np.zeros(40), np.zeros(40)])
+    zw, _ = m(torch.from_numpy(det.features.standardize(weave))[None])
+    assert float(zw[0, 5:].min()) > np.percentile(z[nominal], 99)

@@ -297,18 +297,19 @@ class NetworkDetector:
 
 def shipped_model_files(models_dir=None) -> list[Path]:
     """Shipped windowed network checkpoints and fitted baselines (``*.safetensors``, ``*.json``),
-    sorted; the streaming networks (``stream-*``) are :func:`shipped_stream_model_files`."""
+    sorted; the streaming ones (``stream-*``, ``residual-cusum``) are :func:`shipped_stream_model_files`."""
     d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
     if not d.is_dir():
         return []
     baselines = [p for p in d.glob("*.json") if not p.name.endswith(".history.json")]   # not training logs
-    return sorted(p for p in [*d.glob("*.safetensors"), *baselines] if not p.name.startswith("stream-"))
+    return sorted(p for p in [*d.glob("*.safetensors"), *baselines] if p.stem not in STREAM_KINDS)
 
 
 def shipped_stream_model_files(models_dir=None) -> list[Path]:
-    """Shipped streaming network checkpoints (``stream-*.safetensors``), sorted."""
+    """Shipped streaming checkpoints (``<stream kind>.safetensors``: the networks and the residual
+    CUSUM), sorted."""
     d = Path(models_dir) if models_dir else SHIPPED_MODELS_DIR
-    return sorted(d.glob("stream-*.safetensors")) if d.is_dir() else []
+    return sorted(d / f"{k}.safetensors" for k in STREAM_KINDS if (d / f"{k}.safetensors").is_file())
 
 
 def load_detector(path_or_name, expected_L: int | None = None, expected_rate_hz: float | None = None,

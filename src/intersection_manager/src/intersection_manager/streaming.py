@@ -30,9 +30,10 @@ from torch import nn
 from minicity_common.geometry import wrap_angle
 from minicity_common.params import params_from_dict
 
-STREAM_KINDS = ("stream-lstm", "stream-gru", "stream-cfc")
+STREAM_KINDS = ("stream-lstm", "stream-gru", "stream-cfc", "residual-cusum")
 STREAM_DISPLAY_NAMES = {"stream-lstm": "Streaming FailureNet-LSTM", "stream-gru": "Streaming FailureNet-GRU",
-                        "stream-cfc": "Streaming FailureNet-CfC"}
+                        "stream-cfc": "Streaming FailureNet-CfC", "residual-cusum": "Residual CUSUM"}
+RESIDUALS = ("lateral_offset_abs_m", "speed_above_limit_mps", "yaw_rate_hp_energy")
 FEATURE_NAMES = ("speed_mps", "yaw_rate_radps", "lateral_offset_m", "heading_error_rad", "near_box")
 NEAR_BOX_MARGIN_M = 0.3     # m, the dataset builder's intersection margin
 
@@ -148,16 +149,61 @@ class StreamingNet(nn.Module):
         return self.readout(out).squeeze(-1), h[0]
 
 
+class ResidualCusumNet(nn.Module):
+    """The classical baseline: hand-made residuals of each step, standardized on nominal training
+    driving, their largest as the "logit" the CUSUM accumulates. Residuals: the lateral offset from
+    the lane centre |d| (m), the speed above ``speed_limit_mps`` (m/s; the map's lanes' limit), and
+    the energy of the yaw rate in 0.2-1 Hz (the 2 Hz samples' band above 0.2 Hz: the yaw rate minus
+    its exponential average of time constant 1 / (2 pi 0.2 Hz), squared; the average is the state).
+    No learnt weights: ``fit`` sets the statistics (buffers), the features' statistics undo the
+    input standardization."""
+
+    state_size = 1
+
+    def __init__(self, speed_limit_mps: float = 0.5, rate_hz: float = 2.0):
+        super().__init__()
+        n = len(FEATURE_NAMES)
+        self.register_buffer("feature_mean", torch.zeros(n))
+        self.register_buffer("feature_std", torch.ones(n))
+        self.register_buffer("residual_mean", torch.zeros(len(RESIDUALS)))
+        self.register_buffer("residual_std", torch.ones(len(RESIDUALS)))
+        self.register_buffer("speed_limit", torch.tensor(float(speed_limit_mps)))
+        tau = 1.0 / (2.0 * math.pi * 0.2)
+        self.register_buffer("alpha", torch.tensor(1.0 - math.exp(-1.0 / (rate_hz * tau))))
+
+    def zero_state(self, batch: int) -> torch.Tensor:
+        return torch.zeros(batch, 1)
+
+    def residuals(self, x: torch.Tensor, state: torch.Tensor | None = None):
+        """x [B, T, F] standardized features -> (residuals [B, T, 3], state [B, 1])."""
+        raw = x * self.feature_std + self.feature_mean
+        ema = self.zero_state(x.shape[0]) if state is None else state
+        out = []
+        for k in range(x.shape[1]):
+            w = raw[:, k, 1:2]
+            ema = ema + self.alpha * (w - ema)
+            out.append(torch.cat([raw[:, k, 2:3].abs(), torch.relu(raw[:, k, 0:1] - self.speed_limit),
+                                  (w - ema) ** 2], dim=1))
+        return torch.stack(out, dim=1), ema
+
+    def forward(self, x: torch.Tensor, state: torch.Tensor | None = None):
+        r, state = self.residuals(x, state)
+        z = (r - self.residual_mean) / self.residual_std
+        return z.max(dim=-1).values, state
+
+
 ARCH_KEYS = {"stream-lstm": ("hidden_size",), "stream-gru": ("hidden_size",),
-             "stream-cfc": ("units", "motor_neurons", "wiring_seed")}
+             "stream-cfc": ("units", "motor_neurons", "wiring_seed"), "residual-cusum": ()}
 
 
-def build_stream_model(kind: str, **arch) -> StreamingNet:
+def build_stream_model(kind: str, **arch) -> nn.Module:
     if kind not in STREAM_KINDS:
         raise ValueError(f"unknown streaming model type {kind!r}; expected one of {', '.join(STREAM_KINDS)}")
     unknown = sorted(set(arch) - set(ARCH_KEYS[kind]))
     if unknown:
         raise ValueError(f"unknown architecture key(s) {unknown} for {kind} (known: {list(ARCH_KEYS[kind])})")
+    if kind == "residual-cusum":
+        return ResidualCusumNet()
     return StreamingNet(kind.split("-", 1)[1], **{k: int(v) for k, v in arch.items()})
 
 

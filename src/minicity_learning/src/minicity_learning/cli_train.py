@@ -20,7 +20,7 @@ def add_arguments(parser):
     parser.add_argument("--restarts", type=int, default=None,
                         help="override the config's restarts (seeds tried; the best on the val split is kept)")
     parser.add_argument("--calibration-data", default=None,
-                        help="stream-* models: dataset whose val split calibrates the alarm (default: --data's val split)")
+                        help="streaming models (stream-*, residual-cusum): dataset whose val split calibrates the alarm (default: --data's val split)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
 
 
@@ -28,7 +28,7 @@ def _run_stream(args) -> int:
     from minicity_learning.stream_training import load_stream_config, train_stream_model
 
     if args.restarts is not None:
-        print("minicity train: --restarts does not apply to stream-* models", file=sys.stderr)
+        print("minicity train: --restarts does not apply to streaming models", file=sys.stderr)
         return 2
     try:
         params = load_stream_config(args.config, seed=args.seed, epochs=args.epochs,
@@ -47,7 +47,7 @@ def run(args) -> int:
     if args.model in STREAM_KINDS:
         return _run_stream(args)
     if args.calibration_data is not None:
-        print("minicity train: --calibration-data applies to stream-* models only", file=sys.stderr)
+        print("minicity train: --calibration-data applies to streaming models (stream-*, residual-cusum) only", file=sys.stderr)
         return 2
     overrides = {"seed": args.seed, "epochs": args.epochs, "restarts": args.restarts}
     if args.no_progress:

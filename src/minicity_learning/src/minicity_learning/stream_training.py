@@ -209,6 +209,24 @@ def calibrate_alarm(logits, rows: TrackRows, target_per_hour: float, drifts, cap
 # ----------------------------------------------------------------------------- training
 
 
+def fit_residuals(model, features: StepFeatures, rows: TrackRows, data: dict) -> None:
+    """The residual baseline's statistics: the features' (to undo the input standardization), the
+    map's lane speed limit, and each residual's mean and std over the nominal training rows."""
+    from minicity_common.map import load_map
+
+    with torch.no_grad():
+        model.feature_mean.copy_(torch.tensor(features.mean, dtype=torch.float32))
+        model.feature_std.copy_(torch.tensor(features.std, dtype=torch.float32))
+        model.speed_limit.fill_(max(lane.speed_limit for lane in load_map(features.map_name).lanes.values()))
+        parts = []
+        for a, b in rows.bounds:
+            r, _ = model.residuals(torch.from_numpy(data["x"][a:b])[None])
+            parts.append(r[0][torch.from_numpy(rows.mode[a:b] == 0)])
+        r = torch.cat(parts)
+        model.residual_mean.copy_(r.mean(dim=0))
+        model.residual_std.copy_(torch.clamp(r.std(dim=0), min=1e-6))
+
+
 def train_stream_model(kind: str, dataset_dir, out_dir, params: StreamTrainParams | None = None,
                        calibration_dir=None, echo=print) -> Path:
     """Train ``kind`` (stream-lstm / stream-gru / stream-cfc) on the dataset's tracks (early
@@ -247,12 +265,17 @@ def train_stream_model(kind: str, dataset_dir, out_dir, params: StreamTrainParam
     rng = np.random.default_rng(p.seed)
     arch = p.architecture(kind)
     model = build_stream_model(kind, **arch)
-    optimizer = torch.optim.Adam(model.parameters(), lr=p.lr)
     T = max(2, int(round(p.chunk_s * rate_hz)))
     best_loss, best_state, best_epoch, history = math.inf, None, -1, []
     start = time.perf_counter()
+    if kind == "residual-cusum":           # a classical detector: statistics, no training
+        fit_residuals(model, features, train, data["train"])
+        best_state, best_epoch = copy.deepcopy(model.state_dict()), 0
+        best_loss = _eval_loss(model, data["val"], T, p.smoothness)
+    optimizer = torch.optim.Adam(model.parameters(), lr=p.lr) if kind != "residual-cusum" else None
     try:
-        bar = tqdm(range(p.epochs), desc=f"train {kind}", disable=not p.progress, dynamic_ncols=True)
+        epochs = range(p.epochs) if optimizer is not None else range(0)
+        bar = tqdm(epochs, desc=f"train {kind}", disable=not p.progress, dynamic_ncols=True)
         for epoch in bar:
             model.train()
             ranges = chunks(data["train"]["bounds"], T, rng)
@@ -277,6 +300,7 @@ def train_stream_model(kind: str, dataset_dir, out_dir, params: StreamTrainParam
                 break
         bar.close()
         model.load_state_dict(best_state)
+        model.eval()
         cal_logits = score_rows(model, features, cal)
         calibration = calibrate_alarm(cal_logits, cal, p.target_false_alarms_per_hour, p.drifts)
         calibration["data"] = recorded_path(calibration_dir)
