@@ -299,10 +299,14 @@ def _json_safe(v):
 
 
 def write_report(report: dict, out_dir, stem: str = "stream_eval") -> list:
+    """``<stem>.json`` (the curves without their per-run delays; the headline point keeps them),
+    ``<stem>.md`` and the curve plot."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.md"]
-    paths[0].write_text(json.dumps(_json_safe(report), indent=1) + "\n")
+    slim = {**report, "methods": [{**m, "curve": [{k: v for k, v in p.items() if k != "delay_by_run"}
+                                                  for p in m["curve"]]} for m in report["methods"]]}
+    paths[0].write_text(json.dumps(_json_safe(slim), indent=1) + "\n")
     paths[1].write_text(markdown(report))
     paths.append(plot_curves(report, out_dir / f"{stem}_delay_vs_false_alarms.png"))
     return paths
