@@ -401,3 +401,36 @@ def test_residual_cusum_baseline_fits_nominal_statistics_and_flags_a_weaving_car
                              np.zeros(40), np.zeros(40)])
     zw, _ = m(torch.from_numpy(det.features.standardize(weave))[None])
     assert float(zw[0, 5:].min()) > np.percentile(z[nominal], 99)
+
+
+def test_handed_over_tracks_chain_a_runs_stretches_and_carry_the_state(city_dataset):
+    """Offline hand-over: a run's watched stretches form one chain while the gaps between them are
+    at most max_age_s; scoring a chain equals running the model over its stretches one after the
+    other from one state; with max_age 0 every stretch starts from zero."""
+    from minicity_learning.tracks import handed_over_tracks
+
+    det = random_detector()
+    city = load_map("city")
+    tracks = load_tracks(city_dataset / "ds", "train")
+    chained = handed_over_tracks(tracks, city, 5.0, 30.0)
+    rows = track_rows(chained, det.features)
+    assert rows.chains is not None and len(set(rows.chains)) < len(rows.chains)     # some stretches continue
+    z = score_rows(det.model, det.features, rows)
+    groups = {}
+    for i, c in enumerate(rows.chains):
+        groups.setdefault(c, []).append(i)
+    seg = next(g for g in groups.values() if len(g) >= 2)
+    x = det.features.standardize(rows.raw)
+    state, want = None, []
+    for i in seg:
+        a, b = rows.bounds[i]
+        logits, state = det.model(torch.from_numpy(x[a:b])[None], state)
+        want.append(logits[0].detach().numpy())
+    got = np.concatenate([z[rows.bounds[i][0]:rows.bounds[i][1]] for i in seg])
+    assert np.allclose(got, np.concatenate(want), atol=1e-5)
+    alone = track_rows(handed_over_tracks(tracks, city, 5.0, 0.0), det.features)
+    assert len(set(alone.chains)) == len(alone.chains)                               # nothing continues
+    first = alone.bounds[0]
+    z0 = score_rows(det.model, det.features, alone)
+    zz, _ = det.model(torch.from_numpy(det.features.standardize(alone.raw[first[0]:first[1]]))[None])
+    assert np.allclose(z0[first[0]:first[1]], zz[0].detach().numpy(), atol=1e-5)

@@ -34,6 +34,9 @@ def add_arguments(parser):
                              "--closed-loop-minutes each) with and without the hand-over between intersection "
                              "computers, for the first streaming model (0: no)")
     parser.add_argument("--workers", type=int, default=1, help="processes for the closed-loop sessions")
+    parser.add_argument("--offline-handover", action="store_true",
+                        help="score the tracks as a city that hands a car's state over sees them (each watched "
+                             "stretch continues the previous one within failure_detector.yaml's handover_max_age_s)")
     parser.add_argument("--out", default=None, help="directory for stream_eval.{json,md} and the curve plot")
 
 
@@ -59,8 +62,13 @@ def run(args) -> int:
         print(f"minicity stream-eval: --bootstrap must be >= 0, got {args.bootstrap}", file=sys.stderr)
         return 2
     try:
+        age = None
+        if args.offline_handover:
+            from intersection_manager.intersection_step import load_detector_params
+
+            age = load_detector_params().handover_max_age_s
         report = evaluate_streams(args.data, args.models, args.split, args.fa_per_hour, args.bootstrap,
-                                  args.models_dir, args.seed, args.watch_radius, args.bags, args.min_severity)
+                                  args.models_dir, args.seed, args.watch_radius, args.bags, args.min_severity, age)
     except (FileNotFoundError, ValueError) as exc:
         print(f"minicity stream-eval: {exc}", file=sys.stderr)
         return 2

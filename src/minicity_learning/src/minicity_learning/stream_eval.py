@@ -33,8 +33,8 @@ import numpy as np
 from intersection_manager.streaming import CusumRule
 from minicity_learning.benchmark import poisson_interval
 from minicity_learning.dataset_format import load_manifest, load_tracks, track_segments
-from minicity_learning.tracks import (TrackRows, alarm_figures, alarms, entries_flagged_ahead, score_rows, track_rows,
-                                     watched_tracks)
+from minicity_learning.tracks import (TrackRows, alarm_figures, alarms, entries_flagged_ahead, handed_over_tracks,
+                                     score_rows, track_rows, watched_tracks)
 
 
 def windowed_scores(detector, tracks: dict, rows: TrackRows) -> np.ndarray:
@@ -163,11 +163,12 @@ def severe_runs(manifest: dict, split: str, bags_dir, min_severity: float) -> se
 
 def evaluate_streams(dataset_dir, specs, split: str = "test", fa_per_hour: float = 1.0, n_boot: int = 1000,
                      models_dir=None, seed: int = 0, watch_radius_m: float | None = None, bags_dir=None,
-                     min_severity: float = 0.2, echo=print) -> dict:
+                     min_severity: float = 0.2, handover_max_age_s: float | None = None, echo=print) -> dict:
     """Every method of ``specs`` on the split's tracks as the intersection computers watch them
     (``watch_radius_m``: None = failure_detector.yaml's, 0 = whole tracks); the report dict. With
     ``bags_dir`` (the split's bags and their generate manifest), the entries figure counts only
-    runs of severity >= ``min_severity``."""
+    runs of severity >= ``min_severity``. With ``handover_max_age_s`` > 0 the tracks are those of a
+    city whose computers hand a car's state over (:func:`handed_over_tracks`)."""
     from intersection_manager.streaming import StepFeatures
     from minicity_common.map import load_map
     from minicity_learning.stream_training import deployed_watch_radius
@@ -176,7 +177,10 @@ def evaluate_streams(dataset_dir, specs, split: str = "test", fa_per_hour: float
     map_name = manifest.get("params", {}).get("map_name", "minicity")
     radius = deployed_watch_radius(watch_radius_m)
     detectors = [(spec, load_method(spec, models_dir, map_name)) for spec in specs]   # all refused before work
-    tracks = watched_tracks(load_tracks(dataset_dir, split), load_map(map_name), radius)
+    if handover_max_age_s:
+        tracks = handed_over_tracks(load_tracks(dataset_dir, split), load_map(map_name), radius, handover_max_age_s)
+    else:
+        tracks = watched_tracks(load_tracks(dataset_dir, split), load_map(map_name), radius)
     rows = track_rows(tracks, StepFeatures(map_name, float(manifest["rate_hz"])))
     entry_runs = severe_runs(manifest, split, bags_dir, min_severity) if bags_dir is not None else None
     methods = []
@@ -193,7 +197,7 @@ def evaluate_streams(dataset_dir, specs, split: str = "test", fa_per_hour: float
         margin = {"method": first["name"], "baseline": best["name"],
                   **delay_margin(first["at_rate"]["delay_by_run"], best["at_rate"]["delay_by_run"], n_boot, seed)}
     nominal_h = float((rows.mode == 0).sum()) / rows.rate_hz / 3600.0
-    return {"split": split, "watch_radius_m": radius, "samples": int(len(rows.t)), "nominal_hours": nominal_h,
+    return {"split": split, "watch_radius_m": radius, "handover_max_age_s": handover_max_age_s or 0.0, "samples": int(len(rows.t)), "nominal_hours": nominal_h,
             "failing_runs": len(rows.onsets()), "fa_per_hour": fa_per_hour,
             "entries_min_severity": min_severity if bags_dir is not None else None, "methods": methods,
             "margin": margin}
@@ -211,8 +215,11 @@ def markdown(report: dict, title: str = "Delay against false alarms on the test 
     rate = report["fa_per_hour"]
     sev = f" (severity >= {report['entries_min_severity']:g})" if report.get("entries_min_severity") is not None else ""
     lines = [f"## {title}", "",
-             f"{report['samples']} samples at 2 Hz (within {report['watch_radius_m']:g} m of an intersection box, each "
-             f"computer's stretch from its own start; 0 m: whole tracks), {report['nominal_hours']:.2f} nominal car-hours, "
+             f"{report['samples']} samples at 2 Hz (within {report['watch_radius_m']:g} m of an intersection box, "
+             + (f"each stretch continuing the car's state from its previous one up to {report['handover_max_age_s']:g} s "
+                "before (the hand-over)" if report.get("handover_max_age_s") else
+                "each computer's stretch from its own start; 0 m: whole tracks")
+             + f"), {report['nominal_hours']:.2f} nominal car-hours, "
              f"{report['failing_runs']} failing runs. Delay from the failure's onset to the first alarm; a "
              f"missed run counts as never (infinite) in the median and p90.", "",
              "| method | operating point | accuracy [%] (95 % CI) | false alarms / nominal h (95 % CI) | median / p90 delay [s] | missed | "

@@ -31,6 +31,7 @@ class TrackRows:
     bounds: list             # [(start, stop)] rows of each segment
     rate_hz: float
     in_box: np.ndarray | None = None   # [N] bool: inside the box of the computer watching this segment
+    chains: list | None = None         # per segment, the chain it continues (hand-over); None: each from zero
 
     @property
     def unsafe(self) -> np.ndarray:
@@ -50,25 +51,45 @@ class TrackRows:
 
 def track_rows(tracks: dict, features: StepFeatures) -> TrackRows:
     """The rows of a split's tracks (:func:`minicity_learning.dataset_format.load_tracks`)."""
-    raws, keep, bounds, n = [], [], [], 0
+    raws, keep, bounds, chains, n = [], [], [], [], 0
     for a, b in track_segments(tracks):
         if b - a < 2:
             continue
         raws.append(features.track(tracks["poses"][a:b]))
         keep.append(np.arange(a + 1, b))
         bounds.append((n, n + b - a - 1))
+        chains.append(int(tracks["chain"][a]) if "chain" in tracks else None)
         n += b - a - 1
     idx = np.concatenate(keep) if keep else np.empty(0, np.int64)
     raw = np.concatenate(raws) if raws else np.empty((0, 5))
     return TrackRows(raw, tracks["t"][idx], tracks["mode"][idx].astype(np.int64), tracks["run"][idx],
-                     bounds, features.rate_hz, tracks["in_box"][idx] if "in_box" in tracks else None)
+                     bounds, features.rate_hz, tracks["in_box"][idx] if "in_box" in tracks else None,
+                     chains if "chain" in tracks else None)
+
+
+def _chain_groups(rows: TrackRows) -> list:
+    groups = {}
+    for i, c in enumerate(rows.chains):
+        groups.setdefault(c, []).append(i)
+    return list(groups.values())
 
 
 def score_rows(model, features: StepFeatures, rows: TrackRows, batch: int = 256) -> np.ndarray:
     """Logits [N] of the model run over every segment from a zero state (segments batched,
-    padded at the end; a padded step never reaches a real one)."""
+    padded at the end; a padded step never reaches a real one); with ``rows.chains``, the segments
+    of a chain one after another, each continuing the previous one's state (the hand-over)."""
     x = features.standardize(rows.raw)
     out = np.empty(len(x), np.float32)
+    if rows.chains is not None:
+        model.eval()
+        with torch.inference_mode():
+            for seg in _chain_groups(rows):
+                state = None
+                for i in seg:
+                    a, b = rows.bounds[i]
+                    logits, state = model(torch.from_numpy(x[a:b])[None], state)
+                    out[a:b] = logits[0].numpy()
+        return out
     order = sorted(range(len(rows.bounds)), key=lambda i: rows.bounds[i][1] - rows.bounds[i][0])
     model.eval()
     with torch.inference_mode():
@@ -88,6 +109,15 @@ def score_rows(model, features: StepFeatures, rows: TrackRows, batch: int = 256)
 def alarms(rule, logits, rows: TrackRows) -> np.ndarray:
     """bool [N]: the rule's alarm state at every row, each segment from S = 0."""
     out = np.zeros(len(logits), bool)
+    if rows.chains is not None:
+        for seg in _chain_groups(rows):
+            s_, alarmed = 0.0, False
+            for i in seg:
+                a, b = rows.bounds[i]
+                S, A = rule.path(logits[a:b], s_, alarmed)
+                out[a:b] = A
+                s_, alarmed = (float(S[-1]), bool(A[-1])) if len(S) else (s_, alarmed)
+        return out
     for a, b in rows.bounds:
         out[a:b] = rule.path(logits[a:b])[1]
     return out
@@ -182,3 +212,41 @@ def entries_flagged_ahead(alarmed, rows: TrackRows, lead_s: float = 1.0, runs=No
             n += 1
             ahead += int(k - lead >= 0 and alarmed[i - lead])
     return {"entries": n, "flagged_ahead": ahead, "share": ahead / n if n else float("nan"), "lead_s": lead_s}
+
+
+def handed_over_tracks(tracks: dict, city_map, radius_m: float, max_age_s: float) -> dict:
+    """The tracks as a city of computers that hand a car's state over sees them: the stretches
+    within ``radius_m`` of any box (each sample once), and a stretch continues the state of the same
+    run's previous stretch when it starts at most ``max_age_s`` after that one ended (key
+    ``chain``: one id per continued sequence). In-box flags are those of the nearest box."""
+    from minicity_common.map import distance_to_polyline, points_in_polygon
+
+    xy = tracks["poses"][:, :2].astype(np.float64)
+    near = np.zeros(len(xy), bool)
+    in_box = np.zeros(len(xy), bool)
+    for inter in city_map.intersections.values():
+        box = np.asarray(inter.box, float)
+        inside = points_in_polygon(xy, box)
+        in_box |= inside
+        near |= inside | (distance_to_polyline(xy, np.vstack([box, box[:1]])) <= radius_m)
+    parts = []
+    for a, b in track_segments(tracks):
+        edges = np.flatnonzero(np.diff(np.r_[0, near[a:b].astype(np.int8), 0]))
+        parts += [(a + s, a + e) for s, e in zip(edges[::2], edges[1::2]) if e - s >= 2]
+    if not parts:
+        return {**{k: v[:0] for k, v in tracks.items()}, "in_box": np.zeros(0, bool), "chain": np.zeros(0, np.int32)}
+    chain_of, chains, last = [], 0, {}
+    for s, e in parts:
+        run = int(tracks["run"][s])
+        prev = last.get(run)
+        if prev is None or tracks["t"][s] - prev[1] > max_age_s:
+            prev = (chains, None)
+            chains += 1
+        chain_of.append(prev[0])
+        last[run] = (prev[0], tracks["t"][e - 1])
+    idx = np.concatenate([np.arange(s, e) for s, e in parts])
+    out = {k: v[idx] for k, v in tracks.items()}
+    out["segment"] = np.concatenate([np.full(e - s, i, np.int32) for i, (s, e) in enumerate(parts)])
+    out["chain"] = np.concatenate([np.full(e - s, c, np.int32) for c, (s, e) in zip(chain_of, parts)])
+    out["in_box"] = in_box[idx]
+    return out
