@@ -67,14 +67,18 @@ def test_every_car_node_imports_without_the_offline_stack():
 def this_python_env(ros):
     """The session's environment with the nodes run by this interpreter: roslaunch starts a node's file through
     its ``#!/usr/bin/env python3``, so this interpreter's directory goes first on PATH, and the workspace's
-    devel space leaves CMAKE_PREFIX_PATH (its relays would name the Python the workspace was built with); its
-    messages stay on PYTHONPATH."""
+    devel space (and any other sourced workspace's) leaves CMAKE_PREFIX_PATH (their relays would name the
+    Python the workspace was built with); its messages stay on PYTHONPATH."""
     env = dict(ros.env)
     env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env["PATH"]
     root = str(ROOT.resolve())
+
+    def workspace(p):          # this checkout's, or any other catkin workspace a shell has sourced
+        real = os.path.realpath(p)
+        return ((real + os.sep).startswith(root + os.sep)
+                or (os.path.isfile(os.path.join(real, ".catkin")) and not real.startswith(("/usr", "/opt/ros"))))
     env["CMAKE_PREFIX_PATH"] = os.pathsep.join(
-        p for p in env.get("CMAKE_PREFIX_PATH", "").split(os.pathsep)
-        if p and not (os.path.realpath(p) + os.sep).startswith(root + os.sep))
+        p for p in env.get("CMAKE_PREFIX_PATH", "").split(os.pathsep) if p and not workspace(p))
     return env
 
 
