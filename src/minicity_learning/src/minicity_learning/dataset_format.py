@@ -49,11 +49,12 @@ def sha256_file(path, block: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def arrays_sha256(splits: dict) -> str:
-    """Hash of the dataset arrays (split, key, dtype, shape, bytes), independent of zip metadata."""
+def arrays_sha256(splits: dict, keys=ARRAYS) -> str:
+    """Hash of the dataset arrays (split, key, dtype, shape, bytes), independent of zip metadata;
+    ``keys``: the window arrays, or :data:`TRACK_ARRAYS` for the tracks."""
     h = hashlib.sha256()
     for split in SPLITS:
-        for key in ARRAYS:
+        for key in keys:
             a = np.ascontiguousarray(splits[split][key])
             h.update(f"{split}/{key}/{a.dtype.str}/{a.shape}".encode())
             h.update(a.tobytes())
@@ -69,15 +70,6 @@ def empty_tracks() -> dict:
     """The track arrays of a split without samples."""
     return {k: np.empty((0, 3) if k == "poses" else 0, dtype) for k, dtype in TRACK_ARRAYS.items()}
 
-
-def tracks_sha256(tracks: dict) -> str:
-    h = hashlib.sha256()
-    for split in SPLITS:
-        for key in TRACK_ARRAYS:
-            a = np.ascontiguousarray(tracks[split][key])
-            h.update(f"{split}/{key}/{a.dtype.str}/{a.shape}".encode())
-            h.update(a.tobytes())
-    return h.hexdigest()
 
 
 def write_dataset(out_dir, splits: dict, L: int, rate_hz: float, extra: dict | None = None,
@@ -97,7 +89,7 @@ def write_dataset(out_dir, splits: dict, L: int, rate_hz: float, extra: dict | N
         tracks = {s: {k: np.asarray(tracks[s][k], dtype) for k, dtype in TRACK_ARRAYS.items()} for s in SPLITS}
         for s in SPLITS:
             np.savez(out_dir / f"{s}.tracks.npz", **tracks[s])
-        manifest["tracks_sha256"] = tracks_sha256(tracks)
+        manifest["tracks_sha256"] = arrays_sha256(tracks, TRACK_ARRAYS)
     clash = sorted(set(extra or {}) & set(manifest))
     if clash:
         raise ValueError(f"write_dataset: extra manifest keys {clash} are the format's own")
@@ -224,8 +216,8 @@ def verified_manifest(dataset_dir):
         manifest = load_manifest(dataset_dir)
         if arrays_sha256(load_dataset_arrays(dataset_dir)) != manifest["sha256"]:
             return None
-        if "tracks_sha256" in manifest and tracks_sha256(
-                {s: load_tracks(dataset_dir, s) for s in SPLITS}) != manifest["tracks_sha256"]:
+        if "tracks_sha256" in manifest and arrays_sha256(
+                {s: load_tracks(dataset_dir, s) for s in SPLITS}, TRACK_ARRAYS) != manifest["tracks_sha256"]:
             return None
         return manifest
     except (OSError, ValueError):
