@@ -138,13 +138,6 @@ def evaluate_method(name: str, detector, tracks: dict, rows: TrackRows, fa_per_h
         "accuracy_ci95": [lo, hi]}, "curve": points, "fa_per_hour": fa_per_hour, "at_rate": headline}
 
 
-def load_method(spec: str, models_dir=None, map_name: str | None = None):
-    """A streaming checkpoint (path or shipped name of a stream-* kind) or any windowed detector."""
-    from intersection_manager.checkpoint import load_detector
-
-    return load_detector(spec, models_dir=models_dir, map_name=map_name)
-
-
 def severe_runs(manifest: dict, split: str, bags_dir, min_severity: float) -> set:
     """Run ids of the split whose car's drawn severity (the bags' generate manifest) is at least
     ``min_severity``."""
@@ -176,7 +169,10 @@ def evaluate_streams(dataset_dir, specs, split: str = "test", fa_per_hour: float
     manifest = load_manifest(dataset_dir)
     map_name = manifest.get("params", {}).get("map_name", "minicity")
     radius = deployed_watch_radius(watch_radius_m)
-    detectors = [(spec, load_method(spec, models_dir, map_name)) for spec in specs]   # all refused before work
+    from intersection_manager.checkpoint import load_detector
+
+    detectors = [(spec, load_detector(spec, models_dir=models_dir, map_name=map_name))
+                 for spec in specs]                                                   # all refused before work
     if handover_max_age_s:
         tracks = handed_over_tracks(load_tracks(dataset_dir, split), load_map(map_name), radius, handover_max_age_s)
     else:

@@ -157,27 +157,32 @@ def alarm_figures(alarmed, rows: TrackRows) -> dict:
             "accuracy_per_mode": per_class}
 
 
+def _box_masks(xy, box, radius_m: float) -> tuple:
+    """(inside the box, within ``radius_m`` of it or inside) per point [N, 2]; the exact tests only
+    for the points in the box's bounding square grown by the radius."""
+    from minicity_common.map import distance_to_polyline, points_in_polygon
+
+    box = np.asarray(box, float)
+    near = np.all((xy >= box.min(axis=0) - radius_m) & (xy <= box.max(axis=0) + radius_m), axis=1)
+    inside = np.zeros(len(xy), bool)
+    cand = np.flatnonzero(near)
+    if len(cand):
+        inside[cand] = points_in_polygon(xy[cand], box)
+        near[cand] = inside[cand] | (distance_to_polyline(xy[cand], np.vstack([box, box[:1]])) <= radius_m)
+    return inside, near
+
+
 def watched_tracks(tracks: dict, city_map, radius_m: float) -> dict:
     """The tracks as the intersection computers see them: for every intersection box, each stretch
     of consecutive samples within ``radius_m`` of it becomes a segment of its own (a computer
     starts a car's state when it enters its watch radius). A sample near two boxes is in both
     computers' segments. ``radius_m`` 0: the tracks unchanged (one computer watching everywhere)."""
-    from minicity_common.map import distance_to_polyline, points_in_polygon
-
     if radius_m <= 0:
         return tracks
     parts, seg_id = [], 0
     xy = tracks["poses"][:, :2].astype(np.float64)
     for inter in city_map.intersections.values():
-        box = np.asarray(inter.box, float)
-        ring = np.vstack([box, box[:1]])
-        lo, hi = box.min(axis=0) - radius_m, box.max(axis=0) + radius_m
-        near = np.all((xy >= lo) & (xy <= hi), axis=1)
-        cand = np.flatnonzero(near)
-        in_box = np.zeros(len(xy), bool)
-        if len(cand):
-            in_box[cand] = points_in_polygon(xy[cand], box)
-            near[cand] = in_box[cand] | (distance_to_polyline(xy[cand], ring) <= radius_m)
+        in_box, near = _box_masks(xy, inter.box, radius_m)
         for a, b in track_segments(tracks):
             m = near[a:b]
             edges = np.flatnonzero(np.diff(np.r_[0, m.astype(np.int8), 0]))
@@ -219,16 +224,13 @@ def handed_over_tracks(tracks: dict, city_map, radius_m: float, max_age_s: float
     within ``radius_m`` of any box (each sample once), and a stretch continues the state of the same
     run's previous stretch when it starts at most ``max_age_s`` after that one ended (key
     ``chain``: one id per continued sequence). In-box flags are those of the nearest box."""
-    from minicity_common.map import distance_to_polyline, points_in_polygon
-
     xy = tracks["poses"][:, :2].astype(np.float64)
     near = np.zeros(len(xy), bool)
     in_box = np.zeros(len(xy), bool)
     for inter in city_map.intersections.values():
-        box = np.asarray(inter.box, float)
-        inside = points_in_polygon(xy, box)
+        inside, close = _box_masks(xy, inter.box, radius_m)
         in_box |= inside
-        near |= inside | (distance_to_polyline(xy, np.vstack([box, box[:1]])) <= radius_m)
+        near |= close
     parts = []
     for a, b in track_segments(tracks):
         edges = np.flatnonzero(np.diff(np.r_[0, near[a:b].astype(np.int8), 0]))
